@@ -1,0 +1,163 @@
+"""Small validators shared by every layer; each message names the object, the parameter,
+the constraint, the unit and the offending value."""
+
+from __future__ import annotations
+
+import difflib
+import math
+import numbers
+from collections.abc import Iterable, Sequence
+
+import numpy as np
+
+from .errors import DimensionError, ParameterError
+
+
+def _where(owner: str, name: str) -> str:
+    return f"{owner}.{name}" if owner else name
+
+
+def real(owner: str, name: str, value, unit: str = "") -> float:
+    """Return ``value`` as a float; reject bools, strings and other non-reals with TypeError."""
+    if isinstance(value, bool) or isinstance(value, np.bool_):
+        raise TypeError(f"{_where(owner, name)}: expected a real number ({unit}), got bool {value!r}")
+    if isinstance(value, str):
+        raise TypeError(f"{_where(owner, name)}: expected a real number ({unit}), got str {value!r}")
+    if not isinstance(value, numbers.Real):
+        if isinstance(value, np.ndarray) and value.shape == () and value.dtype.kind in "fiu":
+            return float(value)
+        raise TypeError(
+            f"{_where(owner, name)}: expected a real number ({unit}), got {type(value).__name__}"
+        )
+    return float(value)
+
+
+def positive(owner: str, name: str, value, unit: str) -> float:
+    v = real(owner, name, value, unit)
+    if not (math.isfinite(v) and v > 0.0):
+        raise ParameterError(f"{_where(owner, name)} must be positive and finite ({unit}), got {v!r}")
+    return v
+
+
+def nonnegative(owner: str, name: str, value, unit: str, why: str = "") -> float:
+    v = real(owner, name, value, unit)
+    if not (math.isfinite(v) and v >= 0.0):
+        extra = f" ({why})" if why else ""
+        raise ParameterError(
+            f"{_where(owner, name)} must be >= 0 and finite ({unit}){extra}, got {v!r}"
+        )
+    return v
+
+
+def finite(owner: str, name: str, value, unit: str) -> float:
+    v = real(owner, name, value, unit)
+    if not math.isfinite(v):
+        raise ParameterError(f"{_where(owner, name)} must be finite ({unit}), got {v!r}")
+    return v
+
+
+def integer(owner: str, name: str, value, low: int, high: int | None = None) -> int:
+    rng = f"in [{low}, {high}]" if high is not None else f">= {low}"
+    if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Integral):
+        raise TypeError(
+            f"{_where(owner, name)} must be an integer {rng}, got {type(value).__name__} {value!r}"
+        )
+    v = int(value)
+    if v < low or (high is not None and v > high):
+        raise ParameterError(f"{_where(owner, name)} must be an integer {rng}, got {v}")
+    return v
+
+
+def choice(owner: str, name: str, value, valid: Sequence[str]) -> str:
+    if not isinstance(value, str):
+        raise TypeError(f"{_where(owner, name)} must be a string, one of {', '.join(valid)}")
+    if value not in valid:
+        raise ParameterError(
+            f"unknown {_where(owner, name)} {value!r}; valid: {', '.join(valid)}"
+        )
+    return value
+
+
+def vector(owner: str, name: str, value, length: int, unit: str = "") -> np.ndarray:
+    """Return a finite float vector of the given length (a copy)."""
+    if isinstance(value, str):
+        raise TypeError(f"{_where(owner, name)}: expected an array of numbers ({unit}), got str")
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"{_where(owner, name)}: expected an array of numbers ({unit})") from exc
+    if arr.ndim == 0 and length == 1:
+        arr = arr.reshape(1)
+    if arr.shape != (length,):
+        raise DimensionError(
+            f"{_where(owner, name)} must have shape ({length},), got shape {arr.shape}"
+        )
+    if not np.all(np.isfinite(arr)):
+        raise ParameterError(f"all components of {_where(owner, name)} must be finite, got {arr}")
+    return arr
+
+
+def matrix(owner: str, name: str, value, shape: tuple[int, int], unit: str = "") -> np.ndarray:
+    if isinstance(value, str):
+        raise TypeError(f"{_where(owner, name)}: expected a matrix of numbers ({unit}), got str")
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"{_where(owner, name)}: expected a matrix of numbers ({unit})") from exc
+    if arr.shape != shape:
+        raise DimensionError(f"{_where(owner, name)} must have shape {shape}, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ParameterError(f"all entries of {_where(owner, name)} must be finite, got {arr}")
+    return arr
+
+
+def gain_matrix(owner: str, name: str, value, n: int, unit: str = "") -> np.ndarray:
+    """A gain given as a scalar, a length-n diagonal or an n x n symmetric positive definite matrix."""
+    if isinstance(value, str | bool):
+        raise TypeError(f"{_where(owner, name)}: expected a number, vector or matrix, got {value!r}")
+    arr = np.array(value, dtype=float)
+    if arr.ndim == 0:
+        arr = arr * np.eye(n)
+    elif arr.ndim == 1:
+        if arr.shape != (n,):
+            raise DimensionError(
+                f"{_where(owner, name)} diagonal must have {n} entries, got {arr.shape[0]}"
+            )
+        arr = np.diag(arr)
+    if arr.shape != (n, n):
+        raise DimensionError(f"{_where(owner, name)} must be {n}x{n}, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ParameterError(f"all entries of {_where(owner, name)} must be finite, got {arr}")
+    if not np.allclose(arr, arr.T, rtol=0, atol=1e-12 * max(1.0, np.abs(arr).max())):
+        raise ParameterError(f"{_where(owner, name)} must be symmetric positive definite, got {arr}")
+    lam = float(np.linalg.eigvalsh(arr).min())
+    if lam <= 0.0:
+        raise ParameterError(
+            f"{_where(owner, name)} must be symmetric positive definite ({unit}) "
+            f"(min eigenvalue {lam:.3g})"
+        )
+    return arr
+
+
+def open_interval_vector(owner: str, name: str, value, length: int, low: float, high: float):
+    arr = vector(owner, name, value, length)
+    bad = (arr <= low) | (arr >= high)
+    if np.any(bad):
+        raise ParameterError(
+            f"{_where(owner, name)} must satisfy {low:g} < {name} < {high:g} for every entry "
+            f"(dimensionless), got {arr.tolist()}"
+        )
+    return arr
+
+
+def nearest(word: str, valid: Iterable[str]) -> str | None:
+    m = difflib.get_close_matches(word, list(valid), n=1, cutoff=0.5)
+    return m[0] if m else None
+
+
+def unknown_key_message(key: str, valid: Iterable[str], where: str = "") -> str:
+    valid = sorted(valid)
+    near = nearest(key, valid)
+    hint = f"; did you mean {near!r}?" if near else ""
+    loc = f" in {where}" if where else ""
+    return f"unknown key {key!r}{loc}{hint} (valid: {', '.join(valid)})"

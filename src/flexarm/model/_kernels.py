@@ -1,0 +1,374 @@
+"""Compiled (numba) kernels of the assumed-modes arm model.
+
+All functions take an :class:`ArmData` named tuple of plain arrays built once by
+:class:`flexarm.model.FlexibleArm`.  They are dtype-generic: called with complex
+coordinates they return complex results, which is how the Christoffel (Coriolis and
+centrifugal) terms and the gravity forces are obtained *exactly* by complex-step
+differentiation of the same mass matrix and potential (no truncation error, no
+subtraction; h = 1e-30).
+
+Kinematics (spec §1).  Link i has absolute root angle
+``ϕ_i = θ_1 + ... + θ_i + Σ_{k<i} φ_k'(l_k)ᵀ δ_k`` (linear in q, gradient ``a_i``).  The
+velocity of the point at abscissa x of link i, written in link i's root frame, is
+``Σ_a b_a(x) X_a q̇`` with the basis ``b(x) = [1, x, φ_i1(x), ..., φ_im(x)]`` and
+2 x N coefficient Jacobians X_a.  The kinetic energy is therefore
+``T = ½ q̇ᵀ (Σ_ab G_ab X_aᵀ X_b + M_rot) q̇`` with the per-link Gram matrix
+``G = ∫ρ b bᵀ dx + M'_tip b(l) b(l)ᵀ`` (M'_tip: the hub at the next joint, or the
+payload) and the constant rotational part ``M_rot = Σ J_hi a_i a_iᵀ + J_p a_p a_pᵀ``.
+
+``first_order`` (De Luca-Siciliano): every X_a is split as X⁰ + X¹ (value at δ = 0 and
+its first-order part in δ) and ``M = Σ G (X⁰ᵀX⁰ + X⁰ᵀX¹ + X¹ᵀX⁰) + M_rot``: exactly the
+first-order Taylor polynomial in δ of the exact M.  ``full``: X⁰ exact, X¹ = 0.
+Gravity: ``U = g Σ_links (G_00 P_y + G_01 sin ϕ + Σ_j G_0,2+j δ_j cos ϕ)``, truncated
+to first order in δ in the first-order model.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+CS_STEP = 1e-30  # complex-step size: exact derivatives to round-off
+
+
+class ArmData(NamedTuple):
+    """Flat arrays describing an arm; see :meth:`FlexibleArm.data`."""
+
+    n: int  # links
+    N: int  # generalised coordinates n + Σ m_i
+    first_order: bool
+    off: np.ndarray  # (n,) int64, index of δ_i1 in q
+    nm: np.ndarray  # (n,) int64, modes of link i
+    length: np.ndarray  # (n,) l_i
+    e: np.ndarray  # (n, mmax) φ_ij(l_i)
+    g: np.ndarray  # (n, mmax) φ_ij'(l_i)
+    gram: np.ndarray  # (n, mmax+2, mmax+2) G_i
+    m_rot: np.ndarray  # (N, N) constant rotational inertia part of M
+    K: np.ndarray  # (N,) diagonal stiffness (0 on joints)
+    D: np.ndarray  # (N,) diagonal damping (D1 on joints, D2 on modes)
+    gravity: float
+
+
+@njit(cache=True, nogil=True)
+def _jacobians(q, d):
+    """Basis Jacobians X⁰, X¹ of every link: arrays (n, mmax+2, 2, N) of q's dtype."""
+    n, N = d.n, d.N
+    mb = d.gram.shape[1]
+    X0 = np.zeros((n, mb, 2, N), dtype=q.dtype)
+    X1 = np.zeros((n, mb, 2, N), dtype=q.dtype)
+    a = np.zeros(N, dtype=np.float64)  # gradient of ϕ_i (constant)
+    J0 = np.zeros((2, N), dtype=q.dtype)  # root velocity Jacobian, value part
+    J1 = np.zeros((2, N), dtype=q.dtype)  # first-order part
+    Y0 = np.zeros((2, N), dtype=q.dtype)
+    Y1 = np.zeros((2, N), dtype=q.dtype)
+    for i in range(n):
+        a[i] = 1.0
+        o, m = d.off[i], d.nm[i]
+        # rows in link i's frame
+        X0[i, 0] = J0
+        X1[i, 0] = J1
+        for k in range(N):
+            X0[i, 1, 1, k] = a[k]
+        for j in range(m):
+            X0[i, 2 + j, 1, o + j] = 1.0
+            for k in range(N):
+                if d.first_order:
+                    X1[i, 2 + j, 0, k] = -q[o + j] * a[k]
+                else:
+                    X0[i, 2 + j, 0, k] = -q[o + j] * a[k]
+        if i == n - 1:
+            break
+        # tip: Y = J + T_i, T_i = [-eᵀδ; l] aᵀ + [0; 1] êᵀ, then rotate into frame i+1
+        ed = q.dtype.type(0.0)
+        gd = q.dtype.type(0.0)
+        for j in range(m):
+            ed += d.e[i, j] * q[o + j]
+            gd += d.g[i, j] * q[o + j]
+        for k in range(N):
+            Y0[0, k] = J0[0, k]
+            Y0[1, k] = J0[1, k] + d.length[i] * a[k]
+            Y1[0, k] = J1[0, k]
+            Y1[1, k] = J1[1, k]
+        for j in range(m):
+            Y0[1, o + j] += d.e[i, j]
+        if d.first_order:
+            for k in range(N):
+                Y1[0, k] += -ed * a[k]
+            # R(-θ_{i+1}) [Y1 - S (gᵀδ) Y0],  S Y = [-Y_1; Y_0]
+            th = q[i + 1]
+            c, s = np.cos(th), np.sin(th)
+            for k in range(N):
+                z0 = Y1[0, k] + gd * Y0[1, k]
+                z1 = Y1[1, k] - gd * Y0[0, k]
+                J1[0, k] = c * z0 + s * z1
+                J1[1, k] = -s * z0 + c * z1
+                J0[0, k] = c * Y0[0, k] + s * Y0[1, k]
+                J0[1, k] = -s * Y0[0, k] + c * Y0[1, k]
+        else:
+            for k in range(N):
+                Y0[0, k] += -ed * a[k]
+            psi = q[i + 1] + gd
+            c, s = np.cos(psi), np.sin(psi)
+            for k in range(N):
+                J0[0, k] = c * Y0[0, k] + s * Y0[1, k]
+                J0[1, k] = -s * Y0[0, k] + c * Y0[1, k]
+        for j in range(m):
+            a[o + j] = d.g[i, j]
+    return X0, X1
+
+
+@njit(cache=True, nogil=True)
+def mass_matrix(q, d):
+    """M(q), shape (N, N), symmetric (eq. 1)."""
+    X0, X1 = _jacobians(q, d)
+    N = d.N
+    M = np.zeros((N, N), dtype=q.dtype)
+    W0 = np.zeros((2, N), dtype=q.dtype)
+    W1 = np.zeros((2, N), dtype=q.dtype)
+    for i in range(d.n):
+        nb = 2 + d.nm[i]
+        for ia in range(nb):
+            W0[:, :] = 0.0
+            W1[:, :] = 0.0
+            for ib in range(nb):
+                gab = d.gram[i, ia, ib]
+                if gab != 0.0:
+                    for r in range(2):
+                        for k in range(N):
+                            W0[r, k] += gab * X0[i, ib, r, k]
+                            W1[r, k] += gab * X1[i, ib, r, k]
+            for r in range(2):
+                for k in range(N):
+                    x0 = X0[i, ia, r, k]
+                    x1 = X1[i, ia, r, k]
+                    if x0 == 0.0 and x1 == 0.0:
+                        continue
+                    for l in range(N):
+                        M[k, l] += x0 * (W0[r, l] + W1[r, l]) + x1 * W0[r, l]
+    # symmetrise (the sum is symmetric term by term; this removes round-off asymmetry)
+    for k in range(N):
+        for l in range(k + 1, N):
+            s = 0.5 * (M[k, l] + M[l, k])
+            M[k, l] = s
+            M[l, k] = s
+    for k in range(N):
+        for l in range(N):
+            M[k, l] += d.m_rot[k, l]
+    return M
+
+
+@njit(cache=True, nogil=True)
+def momentum(q, v, d):
+    """M(q) v without forming M (O(N) per basis row instead of O(N²))."""
+    X0, X1 = _jacobians(q, d)
+    N = d.N
+    mb = d.gram.shape[1]
+    dt = X0.dtype
+    p = np.zeros(N, dtype=dt)
+    V0 = np.zeros((mb, 2), dtype=dt)
+    V1 = np.zeros((mb, 2), dtype=dt)
+    for i in range(d.n):
+        nb = 2 + d.nm[i]
+        for ia in range(nb):
+            for r in range(2):
+                s0 = dt.type(0.0)
+                s1 = dt.type(0.0)
+                for k in range(N):
+                    s0 += X0[i, ia, r, k] * v[k]
+                    s1 += X1[i, ia, r, k] * v[k]
+                V0[ia, r] = s0
+                V1[ia, r] = s1
+        for ia in range(nb):
+            for r in range(2):
+                w0 = dt.type(0.0)
+                w1 = dt.type(0.0)
+                for ib in range(nb):
+                    w0 += d.gram[i, ia, ib] * V0[ib, r]
+                    w1 += d.gram[i, ia, ib] * V1[ib, r]
+                for k in range(N):
+                    p[k] += X0[i, ia, r, k] * (w0 + w1) + X1[i, ia, r, k] * w0
+    for k in range(N):
+        for l in range(N):
+            p[k] += d.m_rot[k, l] * v[l]
+    return p
+
+
+@njit(cache=True, nogil=True)
+def bias_forces(q, qd, d):
+    """S(q, q̇) of eq. (1): Christoffel terms ``Ṁq̇ - ½ ∂(q̇ᵀMq̇)/∂q`` of the same M."""
+    N = d.N
+    h = CS_STEP
+    qc = np.empty(N, dtype=np.complex128)
+    vc = np.empty(N, dtype=np.complex128)
+    for k in range(N):
+        qc[k] = q[k] + 1j * h * qd[k]
+        vc[k] = qd[k]
+    pd = momentum(qc, vc, d)
+    S = np.empty(N)
+    for k in range(N):
+        S[k] = pd[k].imag / h
+    # ∂/∂q_k (q̇ᵀ M q̇); M does not depend on θ_1 (rotation of the base)
+    for k in range(1, N):
+        for l in range(N):
+            qc[l] = q[l]
+        qc[k] = q[k] + 1j * h
+        pk = momentum(qc, vc, d)
+        acc = 0.0
+        for l in range(N):
+            acc += qd[l] * pk[l].imag
+        S[k] -= 0.5 * acc / h
+    return S
+
+
+@njit(cache=True, nogil=True)
+def potential_gravity(q, d):
+    """Gravitational potential U(q) (J); q may be complex."""
+    dt = q.dtype
+    if d.gravity == 0.0:
+        return dt.type(0.0)
+    px0 = dt.type(0.0)
+    py0 = dt.type(0.0)
+    px1 = dt.type(0.0)
+    py1 = dt.type(0.0)
+    phi0 = dt.type(0.0)  # Σθ
+    dphi = dt.type(0.0)  # Σ gᵀδ of the links before
+    U = dt.type(0.0)
+    for i in range(d.n):
+        o, m = d.off[i], d.nm[i]
+        phi0 += q[i]
+        G = d.gram[i]
+        vd = dt.type(0.0)
+        ed = dt.type(0.0)
+        gd = dt.type(0.0)
+        for j in range(m):
+            vd += G[0, 2 + j] * q[o + j]
+            ed += d.e[i, j] * q[o + j]
+            gd += d.g[i, j] * q[o + j]
+        if d.first_order:
+            c, s = np.cos(phi0), np.sin(phi0)
+            # ∫ y dm to first order: G00 P_y + G01 (sin ϕ0 + cos ϕ0 Δ) + cos ϕ0 Σ G0j δ_j
+            U += G[0, 0] * (py0 + py1) + G[0, 1] * (s + c * dphi) + c * vd
+            # next root: P += R(ϕ0)[l, 0] + R(ϕ0)[0, eᵀδ] + S R(ϕ0)[l, 0] Δ
+            l = d.length[i]
+            px0 += c * l
+            py0 += s * l
+            px1 += -s * ed - s * l * dphi
+            py1 += c * ed + c * l * dphi
+        else:
+            phi = phi0 + dphi
+            c, s = np.cos(phi), np.sin(phi)
+            U += G[0, 0] * py0 + G[0, 1] * s + c * vd
+            l = d.length[i]
+            px0 += c * l - s * ed
+            py0 += s * l + c * ed
+        dphi += gd
+    return d.gravity * U
+
+
+@njit(cache=True, nogil=True)
+def gravity_forces(q, d):
+    """G(q) = ∂U/∂q, shape (N,) (N m for joints)."""
+    N = d.N
+    G = np.zeros(N)
+    if d.gravity == 0.0:
+        return G
+    h = CS_STEP
+    qc = np.empty(N, dtype=np.complex128)
+    for k in range(N):
+        for l in range(N):
+            qc[l] = q[l]
+        qc[k] = q[k] + 1j * h
+        G[k] = potential_gravity(qc, d).imag / h
+    return G
+
+
+@njit(cache=True, nogil=True)
+def cholesky_solve(M, b):
+    """Solve M x = b for symmetric positive definite M; returns (x, ok)."""
+    N = M.shape[0]
+    L = np.zeros((N, N))
+    for j in range(N):
+        s = M[j, j]
+        for k in range(j):
+            s -= L[j, k] * L[j, k]
+        if not (s > 0.0):
+            return np.full(N, np.nan), False
+        L[j, j] = np.sqrt(s)
+        for i in range(j + 1, N):
+            t = M[i, j]
+            for k in range(j):
+                t -= L[i, k] * L[j, k]
+            L[i, j] = t / L[j, j]
+    y = np.empty(N)
+    for i in range(N):
+        t = b[i]
+        for k in range(i):
+            t -= L[i, k] * y[k]
+        y[i] = t / L[i, i]
+    x = np.empty(N)
+    for i in range(N - 1, -1, -1):
+        t = y[i]
+        for k in range(i + 1, N):
+            t -= L[k, i] * x[k]
+        x[i] = t / L[i, i]
+    return x, True
+
+
+@njit(cache=True, nogil=True)
+def generalized_rhs(q, qd, tau_joint, d):
+    """Right-hand side ``[u + f_d; 0] - S - D q̇ - K q - G`` of eq. (1), shape (N,)."""
+    S = bias_forces(q, qd, d)
+    G = gravity_forces(q, d)
+    r = np.empty(d.N)
+    for k in range(d.N):
+        r[k] = -S[k] - d.D[k] * qd[k] - d.K[k] * q[k] - G[k]
+    for k in range(d.n):
+        r[k] += tau_joint[k]
+    return r
+
+
+@njit(cache=True, nogil=True)
+def forward_dynamics(q, qd, tau_joint, d):
+    """q̈ from eq. (1) for joint torques ``tau_joint`` (= u + f_d); returns (q̈, ok)."""
+    M = mass_matrix(q, d)
+    r = generalized_rhs(q, qd, tau_joint, d)
+    return cholesky_solve(M, r)
+
+
+@njit(cache=True, nogil=True)
+def kinetic_energy(q, qd, d):
+    """T = ½ q̇ᵀ M q̇ (J)."""
+    p = momentum(q.astype(np.float64), qd.astype(np.float64), d)
+    t = 0.0
+    for k in range(d.N):
+        t += 0.5 * qd[k] * p[k]
+    return t
+
+
+@njit(cache=True, nogil=True)
+def link_frames(q, d):
+    """Exact kinematics: root positions (n+1, 2) and absolute root angles (n+1,).
+
+    Entry n is the tip of the last link, its angle including the tip slope.
+    """
+    n = d.n
+    P = np.zeros((n + 1, 2))
+    ang = np.zeros(n + 1)
+    phi = 0.0
+    for i in range(n):
+        o, m = d.off[i], d.nm[i]
+        phi += q[i]
+        ang[i] = phi
+        ed = 0.0
+        gd = 0.0
+        for j in range(m):
+            ed += d.e[i, j] * q[o + j]
+            gd += d.g[i, j] * q[o + j]
+        c, s = np.cos(phi), np.sin(phi)
+        P[i + 1, 0] = P[i, 0] + c * d.length[i] - s * ed
+        P[i + 1, 1] = P[i, 1] + s * d.length[i] + c * ed
+        phi += gd
+    ang[n] = phi
+    return P, ang

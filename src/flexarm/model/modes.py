@@ -1,0 +1,260 @@
+"""Clamped-mass assumed modes of each link (spec §1, De Luca & Siciliano 1991).
+
+Each link is an Euler-Bernoulli beam ``EI φ'''' = ρ ω² φ`` clamped at its joint
+(φ(0) = φ'(0) = 0) and loaded at its tip by everything beyond it, lumped as a mass
+M_tip and a rotary inertia J_tip:
+
+    EI φ''(l) = ω² J_tip φ'(l),      EI φ'''(l) = -ω² M_tip φ(l).
+
+With β⁴ = ρω²/EI the solution is ``φ = a(sin βx - sinh βx) + b(cos βx - cosh βx)``;
+the roots βl of the 2x2 boundary determinant are found by bracketing and ``brentq``.
+Modes are normalised so that ``∫ρφ_j² dx + M_tip φ_j(l)² + J_tip φ_j'(l)² = m_link``,
+hence K2 = diag(m_link ω_j²) exactly, and signed so that ``∫ρφ_j dx > 0``.
+
+Shapes are evaluated in a scaled form (everything divided by cosh βl, the growing
+exponential written as e^{β(x-l)}) so that they stay accurate up to βl ≈ 20.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+from scipy.optimize import brentq
+
+from .params import ArmParams
+
+_N_QUAD = 240  # Gauss-Legendre nodes per link: exact to round-off for beta*l <= 20
+
+
+def frequency_function(lam: float, mu: float, j: float) -> float:
+    """Clamped-mass frequency equation divided by cosh(λ) (dimensionless).
+
+    ``λ = βl``, ``mu = M_tip/(ρl)``, ``j = J_tip/(ρl³)``.  Zero exactly at the roots of
+    1 + cos λ cosh λ + μλ(cos λ sinh λ − sin λ cosh λ) − jλ³(cos λ sinh λ + sin λ cosh λ)
+    + μjλ⁴(1 − cos λ cosh λ) (see the verification guide, L2 test 8).
+    """
+    c, s = np.cos(lam), np.sin(lam)
+    sech = 1.0 / np.cosh(lam)
+    th = np.tanh(lam)
+    return (
+        sech
+        + c
+        + mu * lam * (c * th - s)
+        - j * lam**3 * (c * th + s)
+        + mu * j * lam**4 * (sech - c)
+    )
+
+
+def frequency_roots(n_roots: int, mu: float = 0.0, j: float = 0.0) -> np.ndarray:
+    """First ``n_roots`` roots βl of the clamped-mass frequency equation, ascending."""
+    roots: list[float] = []
+    if n_roots <= 0:
+        return np.zeros(0)
+    step = 0.01
+    lo = 1e-6
+    f_lo = frequency_function(lo, mu, j)
+    while len(roots) < n_roots:
+        hi = lo + step
+        f_hi = frequency_function(hi, mu, j)
+        if f_lo == 0.0:
+            roots.append(lo)
+        elif f_lo * f_hi < 0.0:
+            roots.append(brentq(frequency_function, lo, hi, args=(mu, j), xtol=1e-15, rtol=1e-15))
+        lo, f_lo = hi, f_hi
+        if lo > 200.0:  # pragma: no cover - cannot happen for physical loads
+            raise RuntimeError("frequency_roots: no convergence")
+    return np.array(roots[:n_roots])
+
+
+@dataclass(frozen=True)
+class LinkModes:
+    """Assumed modes of one link: frequencies, shapes and modal integrals (SI units).
+
+    Attributes
+    ----------
+    beta : (m,) wavenumbers β_j (1/m)
+    omega : (m,) clamped-mass natural frequencies ω_j (rad/s)
+    coef : (m, 3) scaled shape coefficients (ã, b̃, P̃) with the normalisation folded in
+    """
+
+    length: float
+    rho: float
+    EI: float
+    tip_mass: float
+    tip_inertia: float
+    beta: np.ndarray
+    omega: np.ndarray
+    coef: np.ndarray
+
+    @property
+    def n_modes(self) -> int:
+        return int(self.beta.size)
+
+    @property
+    def mass(self) -> float:
+        return self.rho * self.length
+
+    def shapes(self, x, derivative: int = 0) -> np.ndarray:
+        """φ_j^(derivative)(x) for every mode; returns shape (m, len(x)).  x in metres."""
+        x = np.atleast_1d(np.asarray(x, dtype=float))
+        out = np.empty((self.n_modes, x.size))
+        for k in range(self.n_modes):
+            bt = self.beta[k]
+            a, b, p = self.coef[k]
+            q = b - a
+            lam = bt * self.length
+            bx = bt * x
+            # (a sinh βx + b cosh βx)/cosh βl = (P e^{βx}/cosh βl + Q e^{-βx})/2, overflow-free
+            grow = 2.0 * np.exp(bx - lam) / (1.0 + np.exp(-2.0 * lam))
+            decay = np.exp(-bx)
+            s, c = np.sin(bx), np.cos(bx)
+            d = derivative % 4
+            if d == 0:
+                trig = a * s + b * c
+            elif d == 1:
+                trig = a * c - b * s
+            elif d == 2:
+                trig = -a * s - b * c
+            else:
+                trig = -a * c + b * s
+            sign_decay = 1.0 if derivative % 2 == 0 else -1.0
+            hyper = -(p * grow + sign_decay * q * decay) / 2.0
+            out[k] = bt**derivative * (trig + hyper)
+        return out
+
+    @cached_property
+    def _quad(self) -> tuple[np.ndarray, np.ndarray]:
+        xg, wg = np.polynomial.legendre.leggauss(_N_QUAD)
+        x = 0.5 * self.length * (xg + 1.0)
+        return x, 0.5 * self.length * wg
+
+    @cached_property
+    def tip_value(self) -> np.ndarray:
+        """φ_j(l) (dimensionless shape value at the tip), shape (m,)."""
+        return self.shapes(self.length, 0)[:, 0]
+
+    @cached_property
+    def tip_slope(self) -> np.ndarray:
+        """φ_j'(l) (1/m), shape (m,)."""
+        return self.shapes(self.length, 1)[:, 0]
+
+    @cached_property
+    def v(self) -> np.ndarray:
+        """∫ρφ_j dx (kg), shape (m,)."""
+        x, w = self._quad
+        return self.rho * self.shapes(x) @ w
+
+    @cached_property
+    def w(self) -> np.ndarray:
+        """∫ρ x φ_j dx (kg m), shape (m,)."""
+        x, w = self._quad
+        return self.rho * self.shapes(x) @ (w * x)
+
+    @cached_property
+    def Z(self) -> np.ndarray:  # noqa: N802
+        """∫ρ φ_j φ_k dx (kg), shape (m, m)."""
+        x, w = self._quad
+        phi = self.shapes(x)
+        return self.rho * (phi * w) @ phi.T
+
+    @cached_property
+    def bending(self) -> np.ndarray:
+        """EI ∫φ_j'' φ_k'' dx (N m), shape (m, m); equals diag(m_link ω²) for exact modes."""
+        x, w = self._quad
+        d2 = self.shapes(x, 2)
+        return self.EI * (d2 * w) @ d2.T
+
+    @property
+    def stiffness(self) -> np.ndarray:
+        """Diagonal of K2 for this link: m_link ω_j² (N m)."""
+        return self.mass * self.omega**2
+
+
+def _scaled_coefficients(beta: float, length: float, rho: float, m_tip: float, j_tip: float):
+    """Null vector (a, b) of the boundary matrix divided by β^k cosh(βl), and P = (a+b)/β^k.
+
+    k = 2 for the moment row, 3 for the shear row; P carries no 1/cosh factor because it
+    multiplies e^{βx}/cosh(βl) in :meth:`LinkModes.shapes`.
+    """
+    lam = beta * length
+    s, c = np.sin(lam), np.cos(lam)
+    sech = 1.0 / np.cosh(lam)
+    th = np.tanh(lam)
+    em = np.exp(-lam)
+    kappa = beta**3 * j_tip / rho  # from the moment condition
+    nu = beta * m_tip / rho  # from the shear condition
+    # row 1 (moment): null vector a = R1[1], b = -R1[0]
+    a1 = -c * sech - 1.0 + kappa * (s * sech + th)
+    b1 = s * sech + th + kappa * (c * sech - 1.0)
+    p1 = (s - c - em) + kappa * (s + c - em)
+    # row 2 (shear force)
+    a2 = (s * sech - th) + nu * (c * sech - 1.0)
+    b2 = (c * sech + 1.0) - nu * (s * sech - th)
+    p2 = (s + c + em) + nu * (c - s - em)
+    if abs(a1) + abs(b1) >= abs(a2) + abs(b2):
+        return np.array([a1, b1, p1])
+    return np.array([a2, b2, p2])
+
+
+def link_modes(
+    length: float, rho: float, EI: float, tip_mass: float, tip_inertia: float, n_modes: int
+) -> LinkModes:
+    """Normalised clamped-mass modes of one link (see module docstring)."""
+    mu = tip_mass / (rho * length)
+    jj = tip_inertia / (rho * length**3)
+    lam = frequency_roots(n_modes, mu, jj)
+    beta = lam / length
+    omega = beta**2 * np.sqrt(EI / rho)
+    coef = np.array([_scaled_coefficients(b, length, rho, tip_mass, tip_inertia) for b in beta])
+    coef = coef.reshape(n_modes, 3)
+    raw = LinkModes(length, rho, EI, tip_mass, tip_inertia, beta, omega, coef)
+    if n_modes == 0:
+        return raw
+    x, w = raw._quad
+    phi = raw.shapes(x)
+    gen_mass = (
+        rho * (phi**2) @ w + tip_mass * raw.tip_value**2 + tip_inertia * raw.tip_slope**2
+    )
+    scale = np.sqrt(rho * length / gen_mass)
+    scale = scale * np.sign(phi @ w)  # ∫ρφ > 0
+    return LinkModes(length, rho, EI, tip_mass, tip_inertia, beta, omega, coef * scale[:, None])
+
+
+def tip_loads(params: ArmParams) -> list[tuple[float, float]]:
+    """(M_tip, J_tip) of every link, as spec §1 defines them (straight configuration).
+
+    For link i < n: the hub mass of joint i+1, the links, hubs and payload beyond; J_tip is
+    the inertia of everything beyond about joint i+1 (no first-moment term).  For the last
+    link: the payload (m_p, J_p).
+    """
+    links = params.links
+    n = len(links)
+    loads = []
+    for i in range(n):
+        if i == n - 1:
+            loads.append((params.payload_mass, params.payload_inertia))
+            continue
+        m_tip = 0.0
+        j_tip = 0.0
+        d = 0.0  # distance of the current joint from joint i+1
+        for k in range(i + 1, n):
+            lk = links[k]
+            m_tip += lk.hub_mass + lk.mass
+            j_tip += lk.hub_inertia + lk.hub_mass * d**2
+            # ∫_0^l ρ (d + x)² dx
+            j_tip += lk.rho * ((d + lk.length) ** 3 - d**3) / 3.0
+            d += lk.length
+        m_tip += params.payload_mass
+        j_tip += params.payload_inertia + params.payload_mass * d**2
+        loads.append((m_tip, j_tip))
+    return loads
+
+
+def arm_modes(params: ArmParams) -> tuple[LinkModes, ...]:
+    """The assumed modes of every link of ``params``."""
+    out = []
+    for link, (m_tip, j_tip) in zip(params.links, tip_loads(params), strict=True):
+        out.append(link_modes(link.length, link.rho, link.EI, m_tip, j_tip, link.n_modes))
+    return tuple(out)
