@@ -196,8 +196,95 @@ def momentum(q, v, d):
 
 
 @njit(cache=True, nogil=True)
+def two_kinetic(q, w, d):
+    """q̇ᵀ M(q) q̇ evaluated at velocity ``w`` from the basis velocities (no Jacobians).
+
+    Cheap (O(n m²)) and analytic in q: its complex-step gradient gives ∂(q̇ᵀMq̇)/∂q.
+    """
+    dt = q.dtype
+    mb = d.gram.shape[1]
+    V0 = np.zeros((mb, 2), dtype=dt)
+    V1 = np.zeros((mb, 2), dtype=dt)
+    r00 = dt.type(0.0)  # root velocity in link frame, value part
+    r01 = dt.type(0.0)
+    r10 = dt.type(0.0)  # first-order part
+    r11 = dt.type(0.0)
+    phid = 0.0  # ϕ̇_i (constant-coefficient combination of w)
+    out = dt.type(0.0)
+    for i in range(d.n):
+        o, m = d.off[i], d.nm[i]
+        phid += w[i]
+        V0[0, 0] = r00
+        V0[0, 1] = r01
+        V1[0, 0] = r10
+        V1[0, 1] = r11
+        V0[1, 0] = 0.0
+        V0[1, 1] = phid
+        V1[1, 0] = 0.0
+        V1[1, 1] = 0.0
+        for j in range(m):
+            V0[2 + j, 1] = w[o + j]
+            if d.first_order:
+                V0[2 + j, 0] = 0.0
+                V1[2 + j, 0] = -phid * q[o + j]
+            else:
+                V0[2 + j, 0] = -phid * q[o + j]
+                V1[2 + j, 0] = 0.0
+            V1[2 + j, 1] = 0.0
+        nb = 2 + m
+        for ia in range(nb):
+            for ib in range(nb):
+                gab = d.gram[i, ia, ib]
+                out += gab * (
+                    V0[ia, 0] * (V0[ib, 0] + 2.0 * V1[ib, 0])
+                    + V0[ia, 1] * (V0[ib, 1] + 2.0 * V1[ib, 1])
+                )
+        if i == d.n - 1:
+            break
+        ed = dt.type(0.0)
+        gd = dt.type(0.0)
+        edot = 0.0
+        gdot = 0.0
+        for j in range(m):
+            ed += d.e[i, j] * q[o + j]
+            gd += d.g[i, j] * q[o + j]
+            edot += d.e[i, j] * w[o + j]
+            gdot += d.g[i, j] * w[o + j]
+        y00 = r00
+        y01 = r01 + phid * d.length[i] + edot
+        th = q[i + 1]
+        if d.first_order:
+            y10 = r10 - phid * ed
+            y11 = r11
+            c, s = np.cos(th), np.sin(th)
+            z0 = y10 + gd * y01
+            z1 = y11 - gd * y00
+            r10 = c * z0 + s * z1
+            r11 = -s * z0 + c * z1
+            r00 = c * y00 + s * y01
+            r01 = -s * y00 + c * y01
+        else:
+            y00 = y00 - phid * ed
+            psi = th + gd
+            c, s = np.cos(psi), np.sin(psi)
+            r00 = c * y00 + s * y01
+            r01 = -s * y00 + c * y01
+        phid += gdot
+    for k in range(d.N):
+        acc = 0.0
+        for l in range(d.N):
+            acc += d.m_rot[k, l] * w[l]
+        out += w[k] * acc
+    return out
+
+
+@njit(cache=True, nogil=True)
 def bias_forces(q, qd, d):
-    """S(q, q̇) of eq. (1): Christoffel terms ``Ṁq̇ - ½ ∂(q̇ᵀMq̇)/∂q`` of the same M."""
+    """S(q, q̇) of eq. (1): Christoffel terms ``Ṁq̇ - ½ ∂(q̇ᵀMq̇)/∂q`` of the same M.
+
+    Both derivatives by complex step (exact to round-off): Ṁq̇ from one evaluation of
+    :func:`momentum` at q + ih q̇, the gradient from :func:`two_kinetic`.
+    """
     N = d.N
     h = CS_STEP
     qc = np.empty(N, dtype=np.complex128)
@@ -209,16 +296,12 @@ def bias_forces(q, qd, d):
     S = np.empty(N)
     for k in range(N):
         S[k] = pd[k].imag / h
-    # ∂/∂q_k (q̇ᵀ M q̇); M does not depend on θ_1 (rotation of the base)
+        qc[k] = q[k]
+    # M does not depend on θ_1 (rotation of the base): start at k = 1
     for k in range(1, N):
-        for l in range(N):
-            qc[l] = q[l]
         qc[k] = q[k] + 1j * h
-        pk = momentum(qc, vc, d)
-        acc = 0.0
-        for l in range(N):
-            acc += qd[l] * pk[l].imag
-        S[k] -= 0.5 * acc / h
+        S[k] -= 0.5 * two_kinetic(qc, qd, d).imag / h
+        qc[k] = q[k]
     return S
 
 

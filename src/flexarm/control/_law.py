@@ -1,0 +1,219 @@
+"""Compiled update law shared by every built-in controller (one implementation).
+
+The built-in controllers are one law with switches (spec §3):
+
+    e1 = y − y_r,  x2d = −k1 e1 + ẏ_r,  e2 = ẏ − x2d,  ẋ2d = −k1(ẏ − ẏ_r) + ÿ_r   (14)–(19)
+    u_ex = B⁻¹(−ω̂ᵀϑ − k2 e2 − e1 − D̂ + ẋ2d)                                        (22), (39)
+    u_in = k_δ δ + k_δ̇ δ̇                                                           (13)
+
+with the NN term present for composite/error learning and D̂ = Ẑ + k_d2 e2 for the
+disturbance observer; or the joint PD baseline ``u = k_p(y_r − θ) + k_d(ẏ_r − θ̇)``.
+Adaptive states advance once per sample, by forward Euler (default) or by the exact
+solution of their linear part with the other inputs held ("exact").
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from ..model import _kernels as kn
+from .rbf import rbf_eval
+
+KIND_BACKSTEPPING = 0
+KIND_JOINT_PD = 1
+GAIN_IO = 0  # B = H11 + C H21 (eq. 8)
+GAIN_RIGID = 1  # B = M11⁻¹
+ADAPT_EULER = 0
+ADAPT_EXACT = 1
+NNIN_Y = 0
+NNIN_E = 1
+
+
+class CtrlData(NamedTuple):
+    kind: int
+    n: int
+    C: np.ndarray  # (n, N−n)
+    k1: np.ndarray
+    k2: np.ndarray
+    input_gain: int
+    use_nn: bool
+    beta: float
+    gamma: float
+    gamma_z: float
+    xi: float
+    centers: np.ndarray  # (P, 2n)
+    nn_scale: np.ndarray  # (2n,)
+    inv_b2: float
+    nn_input: int
+    use_dob: bool
+    kd2: np.ndarray
+    dob_phi: np.ndarray  # expm(−k_d2 Ts) for the exact rule
+    k_delta: np.ndarray
+    k_delta_dot: np.ndarray
+    uin_continuous: bool
+    adapt: int
+    kp: np.ndarray
+    kd: np.ndarray
+    torque_limit: float
+    Ts: float
+
+
+def n_state(cd: CtrlData) -> int:
+    """Length of the flat controller state [x̂2 (n) | ω̂ (P n, row-major) | Ẑ (n)]."""
+    return 2 * cd.n + cd.centers.shape[0] * cd.n
+
+
+def n_diag(n: int) -> int:
+    return 5 * n + n * n
+
+
+@njit(cache=True, nogil=True)
+def outputs(C, q, qd, n):
+    """y = θ + Cδ and ẏ (eq. 5)."""
+    y = q[:n] + C @ q[n:]
+    yd = qd[:n] + C @ qd[n:]
+    return y, yd
+
+
+@njit(cache=True, nogil=True)
+def internal_torque(cd, q, qd):
+    n = cd.n
+    return cd.k_delta @ q[n:] + cd.k_delta_dot @ qd[n:]
+
+
+@njit(cache=True, nogil=True)
+def input_gain(cd, ad, q):
+    """B used by the law: H11 + C H21 (eq. 8) or M11⁻¹; returns (B, ok)."""
+    n = cd.n
+    M = kn.mass_matrix(q, ad)
+    N = M.shape[0]
+    B = np.empty((n, n))
+    if cd.input_gain == GAIN_IO:
+        H = np.linalg.inv(M)
+        for i in range(n):
+            for j in range(n):
+                acc = H[i, j]
+                for k in range(N - n):
+                    acc += cd.C[i, k] * H[n + k, j]
+                B[i, j] = acc
+    else:
+        M11 = np.empty((n, n))
+        for i in range(n):
+            for j in range(n):
+                M11[i, j] = M[i, j]
+        B[:, :] = np.linalg.inv(M11)
+    ok = np.all(np.isfinite(B))
+    if ok:
+        # reciprocal condition estimate via singular values
+        sv = np.linalg.svd(B)[1]
+        ok = sv[-1] > 1e-12 * sv[0]
+    return B, ok
+
+
+@njit(cache=True, nogil=True)
+def init_state(cd, q, qd):
+    """x̂2(0) = ẏ(0), ω̂(0) = 0, Ẑ(0) = 0."""
+    n = cd.n
+    s = np.zeros(2 * n + cd.centers.shape[0] * n)
+    y, yd = outputs(cd.C, q, qd, n)
+    s[:n] = yd
+    return s
+
+
+@njit(cache=True, nogil=True)
+def update(cd, ad, q, qd, yr, ydr, yddr, s):
+    """One sample of the law.  Returns (u, u_ex, u_in, new_state, diag, status).
+
+    status: 0 ok, 1 singular input gain B, 2 non-finite torque.
+    diag = [u_ex | u_in | ω̂ᵀϑ | D̂ | column norms of ω̂ | B (row-major)].
+    """
+    n = cd.n
+    P = cd.centers.shape[0]
+    diag = np.zeros(5 * n + n * n)
+    s_new = s.copy()
+    u_in = internal_torque(cd, q, qd)
+    y, yd = outputs(cd.C, q, qd, n)
+    status = 0
+    if cd.kind == KIND_JOINT_PD:
+        u_ex = cd.kp @ (yr - q[:n]) + cd.kd @ (ydr - qd[:n])
+    else:
+        e1 = y - yr
+        x2d = -cd.k1 @ e1 + ydr
+        e2 = yd - x2d
+        x2d_dot = -cd.k1 @ (yd - ydr) + yddr
+        B, ok = input_gain(cd, ad, q)
+        if not ok:
+            return np.zeros(n), np.zeros(n), u_in, s_new, diag, 1
+        vv = -cd.k2 @ e2 - e1 + x2d_dot
+        est = np.zeros(n)
+        th = np.zeros(P)
+        if cd.use_nn:
+            if cd.nn_input == NNIN_Y:
+                z = np.concatenate((y, yd))
+            else:
+                z = np.concatenate((e1, e2))
+            th = rbf_eval(z, cd.nn_scale, cd.centers, cd.inv_b2)
+            W = s[n : n + P * n].copy().reshape((P, n))
+            est = np.zeros(n)
+            for j in range(n):
+                for p in range(P):
+                    est[j] += W[p, j] * th[p]
+            vv = vv - est
+        dhat = np.zeros(n)
+        if cd.use_dob:
+            zh = s[n + P * n :]
+            dhat = zh + cd.kd2 @ e2
+            vv = vv - dhat
+        u_ex = np.linalg.solve(B, vv)
+        bu = B @ u_ex
+        # adaptive laws (25), (28), (41)
+        if cd.use_nn:
+            x2h = s[:n]
+            zn = yd - x2h
+            W = s[n : n + P * n].copy().reshape((P, n))
+            g = e2 + cd.gamma_z * zn
+            if cd.adapt == ADAPT_EULER:
+                x2h_new = x2h + cd.Ts * (est + bu + cd.beta * zn)
+                W_new = W + cd.Ts * cd.gamma * (np.outer(th, g) - cd.xi * W)
+            else:
+                a = np.exp(-cd.beta * cd.Ts)
+                x2h_new = a * x2h + (1.0 - a) / cd.beta * (est + bu + cd.beta * yd)
+                gx = cd.gamma * cd.xi
+                if gx > 0.0:
+                    aw = np.exp(-gx * cd.Ts)
+                    W_new = aw * W + (1.0 - aw) / cd.xi * np.outer(th, g)
+                else:
+                    W_new = W + cd.Ts * cd.gamma * np.outer(th, g)
+            s_new[:n] = x2h_new
+            s_new[n : n + P * n] = W_new.reshape(P * n)
+            for j in range(n):
+                acc = 0.0
+                for p in range(P):
+                    acc += W[p, j] * W[p, j]
+                diag[4 * n + j] = np.sqrt(acc)
+        if cd.use_dob:
+            zh = s[n + P * n :]
+            forcing = bu + cd.kd2 @ e2 - x2d_dot
+            if cd.adapt == ADAPT_EULER:
+                zh_new = zh - cd.Ts * (cd.kd2 @ (forcing + zh))
+            else:
+                zh_new = cd.dob_phi @ zh - (np.eye(n) - cd.dob_phi) @ forcing
+            s_new[n + P * n :] = zh_new
+        diag[2 * n : 3 * n] = est
+        diag[3 * n : 4 * n] = dhat
+        diag[5 * n :] = B.reshape(n * n)
+    lim = cd.torque_limit
+    for i in range(n):
+        tot = u_ex[i] + u_in[i]
+        if tot > lim or tot < -lim:
+            # saturate the total torque, attributing the cut to u_ex
+            u_ex[i] = min(max(tot, -lim), lim) - u_in[i]
+    u = u_ex + u_in
+    if not np.all(np.isfinite(u)):
+        status = 2
+    diag[:n] = u_ex
+    diag[n : 2 * n] = u_in
+    return u, u_ex, u_in, s_new, diag, status

@@ -1,0 +1,276 @@
+"""The paper's controllers and a baseline, as :class:`BuiltinController` instances.
+
+One compiled law (:mod:`flexarm.control._law`) configured by frozen options; every open
+choice of spec §3 is a named, validated option:
+
+========================  =====================================================
+option                    values
+========================  =====================================================
+``input_gain``            ``"io"``: B = H11 + C H21 (eq. 8); ``"rigid"``: B = M11⁻¹
+``u_in``                  ``"sampled"`` (held with u_ex) or ``"continuous"``
+``adaptation``            ``"euler"`` (forward Euler at Ts) or ``"exact"``
+``compensation``          ``"nn"`` (eqs. 22–28), ``"observer"`` (39–42), ``"none"``
+========================  =====================================================
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg
+
+from .. import _validation as v
+from ..errors import ParameterError
+from ..model import FlexibleArm
+from . import _law
+from .base import Controller
+from .internal import InternalGains
+from .rbf import RBFNetwork
+
+INPUT_GAINS = ("io", "rigid")
+UIN_MODES = ("sampled", "continuous")
+ADAPTATIONS = ("euler", "exact")
+COMPENSATIONS = ("nn", "observer", "none")
+
+
+@dataclass(frozen=True)
+class NNParams:
+    """Composite-learning parameters (eqs. 25, 28): β, γ, γ_z, ξ and the RBF network.
+
+    ``gamma_z = 0`` is the paper's "error learning" baseline.
+    """
+
+    beta: float = 10.0
+    gamma: float = 0.5
+    gamma_z: float = 10.0
+    xi: float = 0.2
+    network: RBFNetwork = field(default_factory=RBFNetwork)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "beta", v.positive("NNParams", "beta", self.beta, "1/s"))
+        object.__setattr__(self, "gamma", v.positive("NNParams", "gamma", self.gamma, "learning rate"))
+        object.__setattr__(self, "gamma_z", v.nonnegative("NNParams", "gamma_z", self.gamma_z, "dimensionless"))
+        object.__setattr__(self, "xi", v.nonnegative("NNParams", "xi", self.xi, "1/s"))
+        if not isinstance(self.network, RBFNetwork):
+            raise TypeError("NNParams.network must be an RBFNetwork")
+
+
+class BuiltinController(Controller):
+    """Backstepping output-tracking law with optional NN or observer, plus u_in (eq. 12).
+
+    Parameters
+    ----------
+    arm : FlexibleArm
+        The model used for B (treated as known, spec §3).
+    sample_period : float
+        Ts (s).
+    alpha : sequence of float
+        Output redefinition α, each in (−1, 1) (eq. 4).
+    k1, k2 : gain matrices (1/s), symmetric positive definite (scalar, diagonal or matrix).
+    compensation : {"nn", "observer", "none"}
+    nn : NNParams, for ``compensation="nn"``.
+    k_d2 : observer gain (1/s), SPD, for ``compensation="observer"``.
+    internal : InternalGains or None (no u_in).
+    input_gain, u_in, adaptation : see the module table.
+    torque_limit : float, optional saturation of |u_i| (N m); inf = none.
+    """
+
+    def __init__(
+        self,
+        arm: FlexibleArm,
+        *,
+        sample_period: float,
+        alpha,
+        k1,
+        k2,
+        compensation: str = "none",
+        nn: NNParams | None = None,
+        k_d2=None,
+        internal: InternalGains | None = None,
+        input_gain: str = "io",
+        u_in: str = "sampled",
+        adaptation: str = "euler",
+        torque_limit: float = np.inf,
+        name: str = "",
+    ) -> None:
+        if not isinstance(arm, FlexibleArm):
+            raise TypeError("BuiltinController: arm must be a FlexibleArm")
+        who = "BuiltinController"
+        self.arm = arm
+        n = arm.n
+        self.sample_period = v.positive(who, "Ts", sample_period, "s")
+        self.alpha = v.open_interval_vector(who, "alpha", alpha, n, -1.0, 1.0)
+        self.k1 = v.gain_matrix(who, "k1", k1, n, "1/s")
+        self.k2 = v.gain_matrix(who, "k2", k2, n, "1/s")
+        self.compensation = v.choice(who, "compensation", compensation, COMPENSATIONS)
+        self.input_gain = v.choice(who, "input_gain", input_gain, INPUT_GAINS)
+        self.u_in = v.choice(who, "u_in", u_in, UIN_MODES)
+        self.adaptation = v.choice(who, "adaptation", adaptation, ADAPTATIONS)
+        if torque_limit != np.inf:
+            torque_limit = v.positive(who, "torque_limit", torque_limit, "N·m")
+        self.torque_limit = float(torque_limit)
+        self.internal = InternalGains.zero(arm) if internal is None else internal
+        self.internal.check(arm)
+        if self.compensation == "nn":
+            self.nn = nn if nn is not None else NNParams(network=RBFNetwork(n=n))
+            if self.nn.network.n != n:
+                raise ParameterError(f"{who}: the RBF network is for {self.nn.network.n} links, the arm has {n}")
+        else:
+            self.nn = None
+        if self.compensation == "observer":
+            if k_d2 is None:
+                raise ParameterError(f"{who}: compensation='observer' needs k_d2 (1/s)")
+            self.k_d2 = v.gain_matrix(who, "k_d2", k_d2, n, "1/s")
+            lmax = float(np.linalg.eigvalsh(self.k_d2).max())
+            if self.adaptation == "euler" and lmax * self.sample_period >= 2.0:
+                raise ParameterError(
+                    f"{who}: observer gain k_d2*Ts = {lmax * self.sample_period:.3g} >= 2: "
+                    "discrete (forward-Euler) observer unstable"
+                )
+        else:
+            self.k_d2 = None
+        self.name = name or {"nn": "composite" if (self.nn and self.nn.gamma_z > 0) else "error",
+                             "observer": "observer", "none": "backstepping"}[self.compensation]
+        self.data = self._build()
+
+    def _build(self) -> _law.CtrlData:
+        n = self.arm.n
+        C = self.arm.output_matrix(self.alpha)
+        if self.nn is not None:
+            net = self.nn.network
+            centers, scale, inv_b2 = net.centers, np.array(net.scale), 1.0 / net.width**2
+            nn_in = _law.NNIN_Y if net.input == "y_ydot" else _law.NNIN_E
+            beta, gamma, gz, xi = self.nn.beta, self.nn.gamma, self.nn.gamma_z, self.nn.xi
+        else:
+            centers, scale, inv_b2, nn_in = np.zeros((0, 2 * n)), np.ones(2 * n), 1.0, 0
+            beta = gamma = gz = xi = 0.0
+        kd2 = self.k_d2 if self.k_d2 is not None else np.zeros((n, n))
+        return _law.CtrlData(
+            kind=_law.KIND_BACKSTEPPING,
+            n=n,
+            C=C,
+            k1=self.k1,
+            k2=self.k2,
+            input_gain=_law.GAIN_IO if self.input_gain == "io" else _law.GAIN_RIGID,
+            use_nn=self.nn is not None,
+            beta=float(beta),
+            gamma=float(gamma),
+            gamma_z=float(gz),
+            xi=float(xi),
+            centers=np.ascontiguousarray(centers),
+            nn_scale=scale,
+            inv_b2=float(inv_b2),
+            nn_input=nn_in,
+            use_dob=self.k_d2 is not None,
+            kd2=kd2,
+            dob_phi=scipy.linalg.expm(-kd2 * self.sample_period),
+            k_delta=np.ascontiguousarray(self.internal.k_delta),
+            k_delta_dot=np.ascontiguousarray(self.internal.k_delta_dot),
+            uin_continuous=self.u_in == "continuous",
+            adapt=_law.ADAPT_EULER if self.adaptation == "euler" else _law.ADAPT_EXACT,
+            kp=np.zeros((n, n)),
+            kd=np.zeros((n, n)),
+            torque_limit=self.torque_limit,
+            Ts=self.sample_period,
+        )
+
+    # ----------------------------------------------------------- the interface
+    def init_state(self, t0, q, qdot, ref) -> np.ndarray:
+        q = np.asarray(q, dtype=float)
+        qdot = np.asarray(qdot, dtype=float)
+        return _law.init_state(self.data, q, qdot)
+
+    def update(self, t, state, q, qdot, ref):
+        yr, ydr, yddr = (np.asarray(r, dtype=float) for r in ref)
+        u, u_ex, u_in, s_new, diag, status = _law.update(
+            self.data, self.arm.data, np.asarray(q, float), np.asarray(qdot, float), yr, ydr, yddr,
+            np.asarray(state, float),
+        )
+        if status == 1:
+            from ..errors import SimulationError
+
+            raise SimulationError(
+                f"{self.name}: input gain B is singular at t={t:.6g} s, θ={np.asarray(q)[: self.arm.n]}, "
+                f"δ={np.asarray(q)[self.arm.n :]}; a smaller alpha keeps B invertible"
+            )
+        return u, s_new, unpack_diag(diag, self.arm.n)
+
+    def replace(self, **changes) -> BuiltinController:
+        """A copy with some constructor arguments changed (validated again)."""
+        kw = dict(
+            sample_period=self.sample_period, alpha=self.alpha, k1=self.k1, k2=self.k2,
+            compensation=self.compensation, nn=self.nn, k_d2=self.k_d2, internal=self.internal,
+            input_gain=self.input_gain, u_in=self.u_in, adaptation=self.adaptation,
+            torque_limit=self.torque_limit, name=self.name,
+        )
+        kw.update(changes)
+        arm = kw.pop("arm", self.arm)
+        return type(self)(arm, **kw)
+
+    def __repr__(self) -> str:
+        return (
+            f"BuiltinController({self.name!r}, compensation={self.compensation!r}, Ts={self.sample_period}, "
+            f"alpha={self.alpha.tolist()}, input_gain={self.input_gain!r}, u_in={self.u_in!r})"
+        )
+
+
+def unpack_diag(diag: np.ndarray, n: int) -> dict[str, np.ndarray]:
+    return {
+        "u_ex": diag[:n].copy(),
+        "u_in": diag[n : 2 * n].copy(),
+        "nn_estimate": diag[2 * n : 3 * n].copy(),
+        "observer_estimate": diag[3 * n : 4 * n].copy(),
+        "omega_norm": diag[4 * n : 5 * n].copy(),
+        "B": diag[5 * n :].reshape(n, n).copy(),
+    }
+
+
+class JointPD(BuiltinController):
+    """Baseline ``u = k_p(y_r − θ) + k_d(ẏ_r − θ̇)`` on the joint angles (+ optional u_in)."""
+
+    def __init__(self, arm: FlexibleArm, *, sample_period: float, kp, kd, internal=None,
+                 torque_limit: float = np.inf, name: str = "joint_pd", alpha=None, **_unused) -> None:
+        if _unused:
+            raise TypeError(f"JointPD: unexpected keyword argument(s) {sorted(_unused)}")
+        n = arm.n
+        self.kp = v.gain_matrix("JointPD", "kp", kp, n, "N·m/rad")
+        self.kd = v.gain_matrix("JointPD", "kd", kd, n, "N·m·s/rad")
+        super().__init__(
+            arm, sample_period=sample_period, alpha=np.zeros(n) if alpha is None else alpha, k1=1.0,
+            k2=1.0, internal=internal, torque_limit=torque_limit, name=name,
+        )
+        self.data = self.data._replace(kind=_law.KIND_JOINT_PD, kp=self.kp, kd=self.kd)
+
+    def replace(self, **changes):
+        kw = dict(sample_period=self.sample_period, kp=self.kp, kd=self.kd, internal=self.internal,
+                  torque_limit=self.torque_limit, name=self.name, alpha=self.alpha)
+        kw.update(changes)
+        arm = kw.pop("arm", self.arm)
+        return JointPD(arm, **kw)
+
+
+# ------------------------------------------------------------------ factories
+def composite_learning(arm, *, nn: NNParams | None = None, **kw) -> BuiltinController:
+    """Backstepping with composite learning (eqs. 22–28)."""
+    nn = nn if nn is not None else NNParams(network=RBFNetwork(n=arm.n))
+    return BuiltinController(arm, compensation="nn", nn=nn, name=kw.pop("name", "composite"), **kw)
+
+
+def error_learning(arm, *, nn: NNParams | None = None, **kw) -> BuiltinController:
+    """The paper's baseline: the same law with γ_z = 0 (no prediction error)."""
+    nn = nn if nn is not None else NNParams(network=RBFNetwork(n=arm.n))
+    nn = dataclasses.replace(nn, gamma_z=0.0)
+    return BuiltinController(arm, compensation="nn", nn=nn, name=kw.pop("name", "error"), **kw)
+
+
+def observer_control(arm, *, k_d2, **kw) -> BuiltinController:
+    """Backstepping with the disturbance observer (eqs. 39–42)."""
+    return BuiltinController(arm, compensation="observer", k_d2=k_d2, name=kw.pop("name", "observer"), **kw)
+
+
+def no_observer(arm, **kw) -> BuiltinController:
+    """The same backstepping law without the observer (D̂ ≡ 0)."""
+    kw.pop("k_d2", None)
+    return BuiltinController(arm, compensation="none", name=kw.pop("name", "no_observer"), **kw)

@@ -1,0 +1,152 @@
+"""The one compiled time loop: zero-order hold at Ts, fixed-step RK4 inside each sample.
+
+Timing semantics: t_k = k·Ts from the integer k; the measurement at t_k is taken before
+u_k is computed; u_k is held on [t_k, t_{k+1}); the plant is integrated by ``nsub``
+RK4 steps of h = Ts/nsub that land exactly on t_{k+1}; there are K + 1 controller
+updates for K = T/Ts (the last, at t = T, is logged but never applied).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from ..control import _law
+from ..control.reference import ref_eval
+from ..model import _kernels as kn
+from .disturbance import dist_eval
+
+OK = 0
+ST_MASS = 1  # mass matrix not positive definite
+ST_NONFINITE = 2
+ST_LARGE = 3
+ST_SINGULAR_B = 4
+ST_TORQUE = 5
+
+
+@njit(cache=True, nogil=True)
+def _rhs(ad, dd, x, t, u_hold, kdel, kdeld, cont):
+    N = ad.N
+    n = ad.n
+    q = x[:N].copy()
+    qd = x[N:].copy()
+    tau = u_hold + dist_eval(dd, t)
+    if cont:
+        tau = tau + kdel @ q[n:] + kdeld @ qd[n:]
+    qdd, ok = kn.forward_dynamics(q, qd, tau, ad)
+    out = np.empty(2 * N)
+    out[:N] = qd
+    out[N:] = qdd
+    return out, ok
+
+
+@njit(cache=True, nogil=True)
+def rk4_step(ad, dd, x, t, h, u_hold, kdel, kdeld, cont):
+    k1, ok1 = _rhs(ad, dd, x, t, u_hold, kdel, kdeld, cont)
+    k2, ok2 = _rhs(ad, dd, x + 0.5 * h * k1, t + 0.5 * h, u_hold, kdel, kdeld, cont)
+    k3, ok3 = _rhs(ad, dd, x + 0.5 * h * k2, t + 0.5 * h, u_hold, kdel, kdeld, cont)
+    k4, ok4 = _rhs(ad, dd, x + h * k3, t + h, u_hold, kdel, kdeld, cont)
+    ok = ok1 and ok2 and ok3 and ok4
+    return x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4), ok
+
+
+@njit(cache=True, nogil=True)
+def check_state(x, max_state):
+    """(status, component) of a state: non-finite or beyond max_state."""
+    worst = -1
+    big = 0.0
+    for i in range(x.shape[0]):
+        if not np.isfinite(x[i]):
+            return ST_NONFINITE, i
+        a = abs(x[i])
+        if a > big:
+            big = a
+            worst = i
+    if big > max_state:
+        return ST_LARGE, worst
+    return OK, -1
+
+
+@njit(cache=True, nogil=True)
+def advance(ad, dd, x, t0, h, nsub, u_hold, kdel, kdeld, cont, max_state):
+    """Integrate one sample interval; returns (x_end, status, component, steps_done, x_last_ok)."""
+    xc = x.copy()
+    for s in range(nsub):
+        xn, ok = rk4_step(ad, dd, xc, t0 + s * h, h, u_hold, kdel, kdeld, cont)
+        if not ok:
+            return xc, ST_MASS, -1, s, xc
+        st, comp = check_state(xn, max_state)
+        if st != OK:
+            return xn, st, comp, s, xc
+        xc = xn
+    return xc, OK, -1, nsub, xc
+
+
+@njit(cache=True, nogil=True)
+def run_builtin(ad, cd, rd, dd, x0, K, nsub, max_state):
+    """Closed loop with a built-in controller; all outputs preallocated for K + 1 samples."""
+    N = ad.N
+    n = ad.n
+    Ts = cd.Ts
+    h = Ts / nsub
+    X = np.zeros((K + 1, 2 * N))
+    U = np.zeros((K + 1, n))
+    YR = np.zeros((K + 1, n))
+    YRD = np.zeros((K + 1, n))
+    FD = np.zeros((K + 1, n))
+    TRUE = np.zeros((K + 1, n))
+    DIAG = np.zeros((K + 1, 5 * n + n * n))
+    x = x0.copy()
+    s = _law.init_state(cd, x[:N], x[N:])
+    status = OK
+    comp = -1
+    k_last = K
+    t_fail = np.nan
+    x_fail = x0.copy()
+    zero_n = np.zeros(n)
+    for k in range(K + 1):
+        t = k * Ts
+        q = x[:N].copy()
+        qd = x[N:].copy()
+        yr, ydr, yddr = ref_eval(rd, t)
+        u, u_ex, u_in, s_new, diag, cst = _law.update(cd, ad, q, qd, yr, ydr, yddr, s)
+        X[k] = x
+        YR[k] = yr
+        YRD[k] = ydr
+        fd = dist_eval(dd, t)
+        FD[k] = fd
+        if cst != 0:
+            status = ST_SINGULAR_B if cst == 1 else ST_TORQUE
+            k_last = k
+            t_fail = t
+            x_fail = x.copy()
+            break
+        U[k] = u
+        DIAG[k] = diag
+        # the true lumped unknown the NN / observer estimates: ÿ − B u_ex at t_k
+        if cd.kind == _law.KIND_BACKSTEPPING:
+            qdd, ok = kn.forward_dynamics(q, qd, u + fd, ad)
+            if ok:
+                ydd = qdd[:n] + cd.C @ qdd[n:]
+                Bm = diag[5 * n :].copy().reshape((n, n))
+                TRUE[k] = ydd - Bm @ u_ex
+        if k == K:
+            break
+        if cd.uin_continuous:
+            u_hold = u_ex
+        else:
+            u_hold = u
+        xn, st, c, steps, x_ok = advance(
+            ad, dd, x, t, h, nsub, u_hold, cd.k_delta, cd.k_delta_dot, cd.uin_continuous, max_state
+        )
+        if st != OK:
+            status = st
+            comp = c
+            k_last = k
+            t_fail = t + (steps + 1) * h
+            x_fail = x_ok
+            break
+        x = xn
+        s = s_new
+    _ = zero_n
+    return X, U, YR, YRD, FD, TRUE, DIAG, status, comp, k_last, t_fail, x_fail

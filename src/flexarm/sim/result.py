@@ -1,0 +1,214 @@
+"""`SimulationResult`: the one result type, and its open on-disk format.
+
+Arrays are time-major: row k is the controller sample t_k = k·Ts.  On disk a result is
+a CSV file (one column per signal component, 17 significant digits, so it reloads
+bit-identically) beside a JSON file of metadata (parameters, scenario, seed, flexarm
+version, status); both readable without flexarm.  With xarray installed, a ``.nc``
+path writes NetCDF instead.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .._io import atomic_path, write_text
+
+SIGNALS = ("q", "qdot", "y", "y_ref", "ydot_ref", "u", "u_ex", "u_in", "f_d")
+
+
+@dataclass
+class SimulationResult:
+    """Time histories of one closed-loop run.
+
+    Attributes
+    ----------
+    time : (K,) controller sample instants t_k (s)
+    q, qdot : (K, N) generalised coordinates and rates at t_k
+    y, y_ref, ydot_ref : (K, n) outputs y = θ + Cδ (rad), reference and its rate
+    u, u_ex, u_in : (K, n) applied torque (held on [t_k, t_k+1)) and its parts (N m)
+    f_d : (K, n) disturbance torque at t_k (N m)
+    diagnostics : dict of (K, n) arrays: ``omega_norm`` (column norms of ω̂),
+        ``nn_estimate`` (ω̂ᵀϑ), ``observer_estimate`` (D̂), ``true_unknown``
+        (ÿ − B u_ex, the lumped term they estimate), ...
+    status : "ok" or "diverged"
+    t_fail : time of divergence (s) or None
+    message : human-readable status
+    fail_component : name of the state component that failed, or None
+    last_state : the last finite state [q, q̇]
+    metadata : parameters, scenario, controller, seed, flexarm version...
+    """
+
+    time: np.ndarray
+    q: np.ndarray
+    qdot: np.ndarray
+    y: np.ndarray
+    y_ref: np.ndarray
+    ydot_ref: np.ndarray
+    u: np.ndarray
+    u_ex: np.ndarray
+    u_in: np.ndarray
+    f_d: np.ndarray
+    diagnostics: dict[str, np.ndarray] = field(default_factory=dict)
+    status: str = "ok"
+    t_fail: float | None = None
+    message: str = "ok"
+    fail_component: str | None = None
+    last_state: np.ndarray | None = None
+    coordinate_names: tuple[str, ...] = ()
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.status not in ("ok", "diverged"):
+            raise ValueError(f"SimulationResult.status must be 'ok' or 'diverged', got {self.status!r}")
+        if self.status == "ok":
+            for name in SIGNALS:
+                if not np.all(np.isfinite(getattr(self, name))):
+                    raise ValueError(f"SimulationResult: non-finite {name} with status 'ok'")
+
+    # ---------------------------------------------------------------- views
+    @property
+    def success(self) -> bool:
+        return self.status == "ok"
+
+    @property
+    def e(self) -> np.ndarray:
+        """Tracking error y − y_r (rad), shape (K, n)."""
+        return self.y - self.y_ref
+
+    @property
+    def y_r(self) -> np.ndarray:
+        return self.y_ref
+
+    @property
+    def n(self) -> int:
+        return self.y.shape[1]
+
+    def __len__(self) -> int:
+        return self.time.shape[0]
+
+    # ------------------------------------------------------------------- io
+    def _columns(self) -> tuple[list[str], np.ndarray]:
+        names: list[str] = ["time"]
+        cols = [self.time[:, None]]
+        coord = list(self.coordinate_names) or [f"q{i}" for i in range(self.q.shape[1])]
+        for sig in SIGNALS:
+            arr = getattr(self, sig)
+            if sig in ("q", "qdot"):
+                labels = coord
+            else:
+                labels = [str(i + 1) for i in range(arr.shape[1])]
+            names += [f"{sig}[{lab}]" for lab in labels]
+            cols.append(arr)
+        for key in sorted(self.diagnostics):
+            arr = np.asarray(self.diagnostics[key])
+            arr2 = arr.reshape(arr.shape[0], -1)
+            names += [f"diag.{key}[{j + 1}]" for j in range(arr2.shape[1])]
+            cols.append(arr2)
+        return names, np.hstack(cols) if cols else np.zeros((0, 0))
+
+    def _meta(self) -> dict[str, Any]:
+        return {
+            "format": "flexarm-result-1",
+            "status": self.status,
+            "t_fail": self.t_fail,
+            "message": self.message,
+            "fail_component": self.fail_component,
+            "last_state": None if self.last_state is None else [float(x) for x in self.last_state],
+            "coordinate_names": list(self.coordinate_names),
+            "diagnostic_shapes": {k: list(np.asarray(a).shape[1:]) for k, a in self.diagnostics.items()},
+            "metadata": self.metadata,
+        }
+
+    def save(self, path: str | Path) -> Path:
+        """Write ``path`` (.csv + .json beside it, or .nc with xarray); atomic."""
+        path = Path(path)
+        if path.suffix == ".nc":
+            return self._save_netcdf(path)
+        if path.suffix != ".csv":
+            path = path.with_suffix(".csv")
+        names, table = self._columns()
+        with atomic_path(path) as tmp:
+            np.savetxt(tmp, table, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
+        write_text(path.with_suffix(".json"), json.dumps(self._meta(), indent=2, default=_json_default))
+        return path
+
+    def _save_netcdf(self, path: Path) -> Path:
+        import xarray as xr
+
+        coord = list(self.coordinate_names) or [f"q{i}" for i in range(self.q.shape[1])]
+        ds = xr.Dataset(coords={"time": self.time, "coordinate": coord, "joint": np.arange(1, self.n + 1)})
+        for sig in SIGNALS:
+            dims = ("time", "coordinate") if sig in ("q", "qdot") else ("time", "joint")
+            ds[sig] = (dims, getattr(self, sig))
+        for k, a in self.diagnostics.items():
+            a = np.asarray(a)
+            ds[f"diag_{k}"] = (("time", *[f"diag_{k}_{i}" for i in range(a.ndim - 1)]), a)
+        ds.attrs["flexarm"] = json.dumps(self._meta(), default=_json_default)
+        with atomic_path(path) as tmp:
+            ds.to_netcdf(tmp, engine="h5netcdf")
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> SimulationResult:
+        """Read a result written by :meth:`save`."""
+        path = Path(path)
+        if path.suffix == ".nc":
+            return cls._load_netcdf(path)
+        path = path.with_suffix(".csv")
+        meta = json.loads(path.with_suffix(".json").read_text(encoding="utf-8"))
+        with open(path, encoding="utf-8") as fh:
+            header = fh.readline().strip().split(",")
+        table = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+        cols = {name: table[:, i] for i, name in enumerate(header)}
+
+        def group(prefix):
+            keys = [h for h in header if h.startswith(prefix + "[")]
+            return np.column_stack([cols[k] for k in keys]) if keys else np.zeros((table.shape[0], 0))
+
+        kw = {sig: group(sig) for sig in SIGNALS}
+        diags = {}
+        for k, shape in meta["diagnostic_shapes"].items():
+            arr = group(f"diag.{k}")
+            diags[k] = arr.reshape((table.shape[0], *shape))
+        return cls._from_meta(cols["time"], kw, diags, meta)
+
+    @classmethod
+    def _load_netcdf(cls, path: Path) -> SimulationResult:
+        import xarray as xr
+
+        with xr.open_dataset(path, engine="h5netcdf") as ds:
+            ds = ds.load()
+        meta = json.loads(ds.attrs["flexarm"])
+        kw = {sig: ds[sig].values for sig in SIGNALS}
+        diags = {k: ds[f"diag_{k}"].values for k in meta["diagnostic_shapes"]}
+        return cls._from_meta(ds["time"].values, kw, diags, meta)
+
+    @classmethod
+    def _from_meta(cls, time, kw, diags, meta) -> SimulationResult:
+        return cls(
+            time=np.asarray(time),
+            diagnostics=diags,
+            status=meta["status"],
+            t_fail=meta["t_fail"],
+            message=meta["message"],
+            fail_component=meta["fail_component"],
+            last_state=None if meta["last_state"] is None else np.array(meta["last_state"]),
+            coordinate_names=tuple(meta["coordinate_names"]),
+            metadata=meta["metadata"],
+            **kw,
+        )
+
+
+def _json_default(obj):
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
