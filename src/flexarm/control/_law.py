@@ -49,6 +49,7 @@ class CtrlData(NamedTuple):
     inv_b2: float
     nn_input: int
     use_dob: bool
+    use_model: bool  # "model": A of eq. (7) computed exactly from the model (oracle)
     kd2: np.ndarray
     dob_phi: np.ndarray  # expm(−k_d2 Ts) for the exact rule
     k_delta: np.ndarray
@@ -71,17 +72,66 @@ def n_diag(n: int) -> int:
 
 
 @njit(cache=True, nogil=True)
+def mv(A, x, off=0):
+    """A @ x[off:off + A.shape[1]] without a BLAS call (the matrices here are tiny)."""
+    r, c = A.shape
+    out = np.zeros(r)
+    for i in range(r):
+        acc = 0.0
+        for j in range(c):
+            acc += A[i, j] * x[off + j]
+        out[i] = acc
+    return out
+
+
+@njit(cache=True, nogil=True)
+def solve_small(A, b):
+    """Solve A x = b by Gaussian elimination with partial pivoting; (x, ok)."""
+    n = A.shape[0]
+    M = A.copy()
+    x = b.copy()
+    scale = 0.0
+    for i in range(n):
+        for j in range(n):
+            scale = max(scale, abs(M[i, j]))
+    if not (scale > 0.0 and np.isfinite(scale)):
+        return x, False
+    for c in range(n):
+        p = c
+        for r in range(c + 1, n):
+            if abs(M[r, c]) > abs(M[p, c]):
+                p = r
+        if abs(M[p, c]) <= 1e-13 * scale:
+            return x, False
+        if p != c:
+            for j in range(n):
+                M[c, j], M[p, j] = M[p, j], M[c, j]
+            x[c], x[p] = x[p], x[c]
+        for r in range(c + 1, n):
+            f = M[r, c] / M[c, c]
+            for j in range(c, n):
+                M[r, j] -= f * M[c, j]
+            x[r] -= f * x[c]
+    for c in range(n - 1, -1, -1):
+        acc = x[c]
+        for j in range(c + 1, n):
+            acc -= M[c, j] * x[j]
+        x[c] = acc / M[c, c]
+    return x, True
+
+
+@njit(cache=True, nogil=True)
 def outputs(C, q, qd, n):
     """y = θ + Cδ and ẏ (eq. 5)."""
-    y = q[:n] + C @ q[n:]
-    yd = qd[:n] + C @ qd[n:]
+    y = q[:n] + mv(C, q, n)
+    yd = qd[:n] + mv(C, qd, n)
     return y, yd
 
 
 @njit(cache=True, nogil=True)
 def internal_torque(cd, q, qd):
     n = cd.n
-    return cd.k_delta @ q[n:] + cd.k_delta_dot @ qd[n:]
+    return mv(cd.k_delta, q, n) + mv(cd.k_delta_dot, qd, n)
 
 
 @njit(cache=True, nogil=True)
@@ -91,25 +141,37 @@ def input_gain(cd, ad, q):
     M = kn.mass_matrix(q, ad)
     N = M.shape[0]
     B = np.empty((n, n))
+    ok = True
     if cd.input_gain == GAIN_IO:
-        H = np.linalg.inv(M)
+        # first n columns of H = M⁻¹ (M is SPD: Cholesky solves)
+        Hc = np.empty((N, n))
+        e = np.zeros(N)
+        for j in range(n):
+            e[:] = 0.0
+            e[j] = 1.0
+            col, okc = kn.cholesky_solve(M, e)
+            ok = ok and okc
+            Hc[:, j] = col
         for i in range(n):
             for j in range(n):
-                acc = H[i, j]
+                acc = Hc[i, j]
                 for k in range(N - n):
-                    acc += cd.C[i, k] * H[n + k, j]
+                    acc += cd.C[i, k] * Hc[n + k, j]
                 B[i, j] = acc
     else:
         M11 = np.empty((n, n))
         for i in range(n):
             for j in range(n):
                 M11[i, j] = M[i, j]
-        B[:, :] = np.linalg.inv(M11)
-    ok = np.all(np.isfinite(B))
+        e = np.zeros(n)
+        for j in range(n):
+            e[:] = 0.0
+            e[j] = 1.0
+            col, okc = solve_small(M11, e)
+            ok = ok and okc
+            B[:, j] = col
     if ok:
-        # reciprocal condition estimate via singular values
-        sv = np.linalg.svd(B)[1]
-        ok = sv[-1] > 1e-12 * sv[0]
+        ok = np.all(np.isfinite(B))
     return B, ok
 
 
@@ -138,16 +200,16 @@ def update(cd, ad, q, qd, yr, ydr, yddr, s):
     y, yd = outputs(cd.C, q, qd, n)
     status = 0
     if cd.kind == KIND_JOINT_PD:
-        u_ex = cd.kp @ (yr - q[:n]) + cd.kd @ (ydr - qd[:n])
+        u_ex = mv(cd.kp, yr - q[:n]) + mv(cd.kd, ydr - qd[:n])
     else:
         e1 = y - yr
-        x2d = -cd.k1 @ e1 + ydr
+        x2d = -mv(cd.k1, e1) + ydr
         e2 = yd - x2d
-        x2d_dot = -cd.k1 @ (yd - ydr) + yddr
+        x2d_dot = -mv(cd.k1, yd - ydr) + yddr
         B, ok = input_gain(cd, ad, q)
         if not ok:
             return np.zeros(n), np.zeros(n), u_in, s_new, diag, 1
-        vv = -cd.k2 @ e2 - e1 + x2d_dot
+        vv = -mv(cd.k2, e2) - e1 + x2d_dot
         est = np.zeros(n)
         th = np.zeros(P)
         if cd.use_nn:
@@ -165,10 +227,17 @@ def update(cd, ad, q, qd, yr, ydr, yddr, s):
         dhat = np.zeros(n)
         if cd.use_dob:
             zh = s[n + P * n :]
-            dhat = zh + cd.kd2 @ e2
+            dhat = zh + mv(cd.kd2, e2)
             vv = vv - dhat
-        u_ex = np.linalg.solve(B, vv)
-        bu = B @ u_ex
+        if cd.use_model:
+            r = kn.generalized_rhs(q, qd, np.zeros(n), ad)
+            qdd0, okm = kn.cholesky_solve(kn.mass_matrix(q, ad), r)
+            est = qdd0[:n] + mv(cd.C, qdd0, n)
+            vv = vv - est
+        u_ex, oks = solve_small(B, vv)
+        if not oks:
+            return np.zeros(n), np.zeros(n), u_in, s_new, diag, 1
+        bu = mv(B, u_ex)
         # adaptive laws (25), (28), (41)
         if cd.use_nn:
             x2h = s[:n]
@@ -196,11 +265,11 @@ def update(cd, ad, q, qd, yr, ydr, yddr, s):
                 diag[4 * n + j] = np.sqrt(acc)
         if cd.use_dob:
             zh = s[n + P * n :]
-            forcing = bu + cd.kd2 @ e2 - x2d_dot
+            forcing = bu + mv(cd.kd2, e2) - x2d_dot
             if cd.adapt == ADAPT_EULER:
-                zh_new = zh - cd.Ts * (cd.kd2 @ (forcing + zh))
+                zh_new = zh - cd.Ts * mv(cd.kd2, forcing + zh)
             else:
-                zh_new = cd.dob_phi @ zh - (np.eye(n) - cd.dob_phi) @ forcing
+                zh_new = mv(cd.dob_phi, zh) - forcing + mv(cd.dob_phi, forcing)
             s_new[n + P * n :] = zh_new
         diag[2 * n : 3 * n] = est
         diag[3 * n : 4 * n] = dhat

@@ -9,7 +9,8 @@ option                    values
 ``input_gain``            ``"io"``: B = H11 + C H21 (eq. 8); ``"rigid"``: B = M11⁻¹
 ``u_in``                  ``"sampled"`` (held with u_ex) or ``"continuous"``
 ``adaptation``            ``"euler"`` (forward Euler at Ts) or ``"exact"``
-``compensation``          ``"nn"`` (eqs. 22–28), ``"observer"`` (39–42), ``"none"``
+``compensation``          ``"nn"`` (eqs. 22–28), ``"observer"`` (39–42), ``"none"``,
+                          ``"model"`` (A of eq. 7 known exactly: an oracle for analysis)
 ========================  =====================================================
 """
 
@@ -32,7 +33,7 @@ from .rbf import RBFNetwork
 INPUT_GAINS = ("io", "rigid")
 UIN_MODES = ("sampled", "continuous")
 ADAPTATIONS = ("euler", "exact")
-COMPENSATIONS = ("nn", "observer", "none")
+COMPENSATIONS = ("nn", "observer", "none", "model")
 
 
 @dataclass(frozen=True)
@@ -131,8 +132,11 @@ class BuiltinController(Controller):
                 )
         else:
             self.k_d2 = None
+        if self.compensation == "model" and self.input_gain != "io":
+            raise ParameterError(f"{who}: compensation='model' (A known exactly) needs input_gain='io'")
         self.name = name or {"nn": "composite" if (self.nn and self.nn.gamma_z > 0) else "error",
-                             "observer": "observer", "none": "backstepping"}[self.compensation]
+                             "observer": "observer", "none": "backstepping",
+                             "model": "ideal"}[self.compensation]
         self.data = self._build()
 
     def _build(self) -> _law.CtrlData:
@@ -164,6 +168,7 @@ class BuiltinController(Controller):
             inv_b2=float(inv_b2),
             nn_input=nn_in,
             use_dob=self.k_d2 is not None,
+            use_model=self.compensation == "model",
             kd2=kd2,
             dob_phi=scipy.linalg.expm(-kd2 * self.sample_period),
             k_delta=np.ascontiguousarray(self.internal.k_delta),

@@ -49,6 +49,9 @@ class ArmData(NamedTuple):
     K: np.ndarray  # (N,) diagonal stiffness (0 on joints)
     D: np.ndarray  # (N,) diagonal damping (D1 on joints, D2 on modes)
     gravity: float
+    fast: bool  # use the trigonometric-polynomial form of the first-order M (below)
+    ang: np.ndarray  # (n_ang, n) angle sums θ_i + ... + θ_j (2 <= i <= j <= n) as rows
+    coef: np.ndarray  # (nb (N−n+1), N²): M = Σ_bk f_b(θ) δ̃_k C_bk, rows b-major
 
 
 @njit(cache=True, nogil=True)
@@ -120,8 +123,95 @@ def _jacobians(q, d):
 
 
 @njit(cache=True, nogil=True)
+def _weights(q, n, ang, coef):
+    """Basis f_b(θ) and df_b/ds_b as one array [f | fp]; nb and nk = N − n + 1."""
+    na = ang.shape[0]
+    nb = 1 + 2 * na
+    nk = coef.shape[0] // nb
+    f = np.empty(2 * nb, dtype=q.dtype)  # [f | fp]
+    f[0] = 1.0
+    f[nb] = 0.0
+    for a in range(na):
+        sa = q.dtype.type(0.0)
+        for m in range(n):
+            sa += ang[a, m] * q[m]
+        c, s = np.cos(sa), np.sin(sa)
+        f[1 + 2 * a] = c
+        f[2 + 2 * a] = s
+        f[nb + 1 + 2 * a] = -s
+        f[nb + 2 + 2 * a] = c
+    return f, nb, nk
+
+
+@njit(cache=True, nogil=True)
+def _mass_fast(q, n, ang, C):
+    """M = Σ_b f_b(θ) (C_b0 + Σ_k δ_k C_bk): exact for the first-order model."""
+    N = q.shape[0]
+    f, nb, nk = _weights(q, n, ang, C)
+    NN = N * N
+    M = np.zeros((N, N), dtype=q.dtype)
+    Mf = M.reshape(NN)
+    for b in range(nb):
+        for k in range(nk):
+            w = f[b] if k == 0 else f[b] * q[n + k - 1]
+            r = b * nk + k
+            for ij in range(NN):
+                Mf[ij] += w * C[r, ij]
+    return M
+
+
+@njit(cache=True, nogil=True)
+def _bias_fast(q, qd, n, ang, C):
+    """Christoffel terms ``Ṁq̇ − ½∇(q̇ᵀMq̇)`` of the trigonometric-polynomial M, analytically."""
+    N = q.shape[0]
+    f, nb, nk = _weights(q, n, ang, C)
+    na = ang.shape[0]
+    out = np.zeros(2 * N + nb)  # [Ṁq̇ | ∇(q̇ᵀMq̇) | Σ_k δ̃_k w_bk]
+    for b in range(nb):
+        srate = 0.0
+        if b > 0:
+            a = (b - 1) // 2
+            for m in range(n):
+                srate += ang[a, m] * qd[m]
+        for k in range(nk):
+            if b == 0 and k == 0:
+                continue  # the constant block has no derivative
+            dk = 1.0 if k == 0 else q[n + k - 1]
+            ddk = 0.0 if k == 0 else qd[n + k - 1]
+            tot = f[nb + b] * srate * dk + f[b] * ddk  # d/dt (f_b δ̃_k)
+            r = b * nk + k
+            w = 0.0
+            for i in range(N):
+                acc = 0.0
+                base = i * N
+                for j in range(N):
+                    acc += C[r, base + j] * qd[j]
+                w += qd[i] * acc
+                out[i] += tot * acc
+            out[2 * N + b] += dk * w
+            if k > 0:
+                out[N + n + k - 1] += f[b] * w
+    for a in range(na):
+        g = f[nb + 1 + 2 * a] * out[2 * N + 1 + 2 * a] + f[nb + 2 + 2 * a] * out[2 * N + 2 + 2 * a]
+        for m in range(n):
+            out[N + m] += ang[a, m] * g
+    S = np.empty(N)
+    for i in range(N):
+        S[i] = out[i] - 0.5 * out[N + i]
+    return S
+
+
+@njit(cache=True, nogil=True)
 def mass_matrix(q, d):
     """M(q), shape (N, N), symmetric (eq. 1)."""
+    if d.fast:
+        return _mass_fast(q, d.n, d.ang, d.coef)
+    return mass_matrix_generic(q, d)
+
+
+@njit(cache=True, nogil=True)
+def mass_matrix_generic(q, d):
+    """M(q) from the basis Jacobians (any inertia option); the reference for ``_mass_fast``."""
     X0, X1 = _jacobians(q, d)
     N = d.N
     M = np.zeros((N, N), dtype=q.dtype)
@@ -280,6 +370,14 @@ def two_kinetic(q, w, d):
 
 @njit(cache=True, nogil=True)
 def bias_forces(q, qd, d):
+    """S(q, q̇) of eq. (1): Christoffel terms ``Ṁq̇ - ½ ∂(q̇ᵀMq̇)/∂q`` of the same M."""
+    if d.fast:
+        return _bias_fast(q, qd, d.n, d.ang, d.coef)
+    return bias_forces_generic(q, qd, d)
+
+
+@njit(cache=True, nogil=True)
+def bias_forces_generic(q, qd, d):
     """S(q, q̇) of eq. (1): Christoffel terms ``Ṁq̇ - ½ ∂(q̇ᵀMq̇)/∂q`` of the same M.
 
     Both derivatives by complex step (exact to round-off): Ṁq̇ from one evaluation of
@@ -403,10 +501,13 @@ def cholesky_solve(M, b):
 def generalized_rhs(q, qd, tau_joint, d):
     """Right-hand side ``[u + f_d; 0] - S - D q̇ - K q - G`` of eq. (1), shape (N,)."""
     S = bias_forces(q, qd, d)
-    G = gravity_forces(q, d)
     r = np.empty(d.N)
     for k in range(d.N):
-        r[k] = -S[k] - d.D[k] * qd[k] - d.K[k] * q[k] - G[k]
+        r[k] = -S[k] - d.D[k] * qd[k] - d.K[k] * q[k]
+    if d.gravity != 0.0:
+        G = gravity_forces(q, d)
+        for k in range(d.N):
+            r[k] -= G[k]
     for k in range(d.n):
         r[k] += tau_joint[k]
     return r
@@ -415,15 +516,33 @@ def generalized_rhs(q, qd, tau_joint, d):
 @njit(cache=True, nogil=True)
 def forward_dynamics(q, qd, tau_joint, d):
     """q̈ from eq. (1) for joint torques ``tau_joint`` (= u + f_d); returns (q̈, ok)."""
-    M = mass_matrix(q, d)
-    r = generalized_rhs(q, qd, tau_joint, d)
+    N, n = d.N, d.n
+    if d.fast:
+        M = _mass_fast(q, n, d.ang, d.coef)
+        S = _bias_fast(q, qd, n, d.ang, d.coef)
+    else:
+        M = mass_matrix_generic(q, d)
+        S = bias_forces_generic(q, qd, d)
+    r = np.empty(N)
+    K, D = d.K, d.D
+    for k in range(N):
+        r[k] = -S[k] - D[k] * qd[k] - K[k] * q[k]
+    for k in range(n):
+        r[k] += tau_joint[k]
+    if d.gravity != 0.0:
+        G = gravity_forces(q, d)
+        for k in range(N):
+            r[k] -= G[k]
     return cholesky_solve(M, r)
 
 
 @njit(cache=True, nogil=True)
 def kinetic_energy(q, qd, d):
     """T = ½ q̇ᵀ M q̇ (J)."""
-    p = momentum(q.astype(np.float64), qd.astype(np.float64), d)
+    if d.fast:
+        p = _mass_fast(q.astype(np.float64), d.n, d.ang, d.coef) @ qd.astype(np.float64)
+    else:
+        p = momentum(q.astype(np.float64), qd.astype(np.float64), d)
     t = 0.0
     for k in range(d.N):
         t += 0.5 * qd[k] * p[k]

@@ -168,7 +168,14 @@ class FlexibleArm:
                 ap[o : o + m] = md.tip_slope
                 m_rot += p.payload_inertia * np.outer(ap, ap)
             a[o : o + m] = md.tip_slope
-        return kn.ArmData(
+        na = n * (n - 1) // 2
+        ang = np.zeros((na, n))
+        a_i = 0
+        for i in range(1, n):
+            for j in range(i, n):
+                ang[a_i, i : j + 1] = 1.0
+                a_i += 1
+        data = kn.ArmData(
             n=n,
             N=N,
             first_order=self.inertia == "first_order",
@@ -182,7 +189,51 @@ class FlexibleArm:
             K=K,
             D=D,
             gravity=float(p.gravity),
+            fast=False,
+            ang=ang,
+            coef=np.zeros((1, N * N)),
         )
+        if data.first_order:
+            data = self._fit_fast(data)
+        return data
+
+    def _fit_fast(self, data: kn.ArmData) -> kn.ArmData:
+        """Coefficients of the first-order M in the basis {1, cos s, sin s} x {1, δ_k}.
+
+        M_first is affine in δ and a trigonometric polynomial of degree one in the sums of
+        consecutive relative angles s = θ_i + ... + θ_j (2 <= i <= j <= n), so sampling the
+        generic kernel at a few θ and δ ∈ {0, e_k} determines it exactly.  The fit is
+        checked against the generic kernel at random states; on failure the generic
+        kernel is kept.
+        """
+        n, N = data.n, data.N
+        nd = N - n
+        nb = 1 + 2 * data.ang.shape[0]
+        rng = np.random.default_rng(20261214)
+        P = 3 * nb + 4
+        thetas = rng.uniform(-np.pi, np.pi, size=(P, n))
+        thetas[:, 0] = 0.0
+        s = thetas @ data.ang.T
+        Phi = np.ones((P, nb))
+        Phi[:, 1::2] = np.cos(s)
+        Phi[:, 2::2] = np.sin(s)
+        coef = np.zeros((nb, nd + 1, N, N))
+        base = np.array([kn.mass_matrix_generic(np.concatenate([th, np.zeros(nd)]), data) for th in thetas])
+        coef[:, 0] = np.linalg.lstsq(Phi, base.reshape(P, -1), rcond=None)[0].reshape(nb, N, N)
+        for k in range(nd):
+            dk = np.zeros(nd)
+            dk[k] = 1.0
+            Mk = np.array([kn.mass_matrix_generic(np.concatenate([th, dk]), data) for th in thetas]) - base
+            coef[:, k + 1] = np.linalg.lstsq(Phi, Mk.reshape(P, -1), rcond=None)[0].reshape(nb, N, N)
+        coef[np.abs(coef) < 1e-15 * np.abs(coef).max()] = 0.0
+        fast = data._replace(fast=True, coef=np.ascontiguousarray(coef.reshape(nb * (nd + 1), N * N)))
+        for _ in range(5):
+            q = np.concatenate([rng.uniform(-np.pi, np.pi, n), rng.uniform(-0.05, 0.05, nd)])
+            ref = kn.mass_matrix_generic(q, data)
+            err = np.abs(kn.mass_matrix(q, fast) - ref).max() / np.abs(ref).max()
+            if not err < 1e-12:  # pragma: no cover - would mean the basis is incomplete
+                return data
+        return fast
 
     # --------------------------------------------------------------- checking
     def _q(self, q, name: str = "q") -> np.ndarray:

@@ -32,7 +32,7 @@ def _rhs(ad, dd, x, t, u_hold, kdel, kdeld, cont):
     qd = x[N:].copy()
     tau = u_hold + dist_eval(dd, t)
     if cont:
-        tau = tau + kdel @ q[n:] + kdeld @ qd[n:]
+        tau = tau + _law.mv(kdel, q, n) + _law.mv(kdeld, qd, n)
     qdd, ok = kn.forward_dynamics(q, qd, tau, ad)
     out = np.empty(2 * N)
     out[:N] = qd
@@ -43,6 +43,12 @@ def _rhs(ad, dd, x, t, u_hold, kdel, kdeld, cont):
 @njit(cache=True, nogil=True)
 def rk4_step(ad, dd, x, t, h, u_hold, kdel, kdeld, cont):
     k1, ok1 = _rhs(ad, dd, x, t, u_hold, kdel, kdeld, cont)
+    return rk4_rest(ad, dd, x, t, h, u_hold, kdel, kdeld, cont, k1, ok1)
+
+
+@njit(cache=True, nogil=True)
+def rk4_rest(ad, dd, x, t, h, u_hold, kdel, kdeld, cont, k1, ok1):
+    """RK4 step given its first stage k1 = f(t, x)."""
     k2, ok2 = _rhs(ad, dd, x + 0.5 * h * k1, t + 0.5 * h, u_hold, kdel, kdeld, cont)
     k3, ok3 = _rhs(ad, dd, x + 0.5 * h * k2, t + 0.5 * h, u_hold, kdel, kdeld, cont)
     k4, ok4 = _rhs(ad, dd, x + h * k3, t + h, u_hold, kdel, kdeld, cont)
@@ -70,9 +76,19 @@ def check_state(x, max_state):
 @njit(cache=True, nogil=True)
 def advance(ad, dd, x, t0, h, nsub, u_hold, kdel, kdeld, cont, max_state):
     """Integrate one sample interval; returns (x_end, status, component, steps_done, x_last_ok)."""
+    k1, ok1 = _rhs(ad, dd, x, t0, u_hold, kdel, kdeld, cont)
+    return advance_k1(ad, dd, x, t0, h, nsub, u_hold, kdel, kdeld, cont, max_state, k1, ok1)
+
+
+@njit(cache=True, nogil=True)
+def advance_k1(ad, dd, x, t0, h, nsub, u_hold, kdel, kdeld, cont, max_state, k1, ok1):
+    """:func:`advance` given the first RK4 stage f(t0, x) (reused from the diagnostics)."""
     xc = x.copy()
     for s in range(nsub):
-        xn, ok = rk4_step(ad, dd, xc, t0 + s * h, h, u_hold, kdel, kdeld, cont)
+        if s == 0:
+            xn, ok = rk4_rest(ad, dd, xc, t0, h, u_hold, kdel, kdeld, cont, k1, ok1)
+        else:
+            xn, ok = rk4_step(ad, dd, xc, t0 + s * h, h, u_hold, kdel, kdeld, cont)
         if not ok:
             return xc, ST_MASS, -1, s, xc
         st, comp = check_state(xn, max_state)
@@ -123,21 +139,21 @@ def run_builtin(ad, cd, rd, dd, x0, K, nsub, max_state):
             break
         U[k] = u
         DIAG[k] = diag
-        # the true lumped unknown the NN / observer estimates: ÿ − B u_ex at t_k
-        if cd.kind == _law.KIND_BACKSTEPPING:
-            qdd, ok = kn.forward_dynamics(q, qd, u + fd, ad)
-            if ok:
-                ydd = qdd[:n] + cd.C @ qdd[n:]
-                Bm = diag[5 * n :].copy().reshape((n, n))
-                TRUE[k] = ydd - Bm @ u_ex
-        if k == K:
-            break
         if cd.uin_continuous:
             u_hold = u_ex
         else:
             u_hold = u
-        xn, st, c, steps, x_ok = advance(
-            ad, dd, x, t, h, nsub, u_hold, cd.k_delta, cd.k_delta_dot, cd.uin_continuous, max_state
+        # first RK4 stage f(t_k, x_k): q̈ under the applied torque, reused below
+        k1, ok1 = _rhs(ad, dd, x, t, u_hold, cd.k_delta, cd.k_delta_dot, cd.uin_continuous)
+        # the true lumped unknown the NN / observer estimates: ÿ − B u_ex at t_k
+        if cd.kind == _law.KIND_BACKSTEPPING and ok1:
+            ydd = k1[N : N + n] + _law.mv(cd.C, k1, N + n)
+            Bm = diag[5 * n :].copy().reshape((n, n))
+            TRUE[k] = ydd - _law.mv(Bm, u_ex)
+        if k == K:
+            break
+        xn, st, c, steps, x_ok = advance_k1(
+            ad, dd, x, t, h, nsub, u_hold, cd.k_delta, cd.k_delta_dot, cd.uin_continuous, max_state, k1, ok1
         )
         if st != OK:
             status = st
@@ -150,3 +166,41 @@ def run_builtin(ad, cd, rd, dd, x0, K, nsub, max_state):
         s = s_new
     _ = zero_n
     return X, U, YR, YRD, FD, TRUE, DIAG, status, comp, k_last, t_fail, x_fail
+
+
+@njit(cache=True, nogil=True)
+def one_sample(ad, cd, rd, dd, x, s, t, nsub, max_state):
+    """The sampled closed-loop map (x_k, s_k) -> (x_k+1, s_k+1); status as in run_builtin."""
+    N = ad.N
+    q = x[:N].copy()
+    qd = x[N:].copy()
+    yr, ydr, yddr = ref_eval(rd, t)
+    u, u_ex, u_in, s_new, diag, cst = _law.update(cd, ad, q, qd, yr, ydr, yddr, s)
+    if cst != 0:
+        return x.copy(), s.copy(), ST_SINGULAR_B
+    u_hold = u_ex if cd.uin_continuous else u
+    xn, st, c, steps, x_ok = advance(
+        ad, dd, x, t, cd.Ts / nsub, nsub, u_hold, cd.k_delta, cd.k_delta_dot, cd.uin_continuous, max_state
+    )
+    return xn, s_new, st
+
+
+@njit(cache=True, nogil=True)
+def closed_loop_field(ad, cd, rd, dd, x, s, t):
+    """Continuous-time closed-loop vector field [ẋ; ṡ] (controller laws un-discretised).
+
+    Valid for the forward-Euler rule, where s_k+1 = s_k + Ts ṡ exactly.
+    """
+    N = ad.N
+    n = ad.n
+    q = x[:N].copy()
+    qd = x[N:].copy()
+    yr, ydr, yddr = ref_eval(rd, t)
+    u, u_ex, u_in, s_new, diag, cst = _law.update(cd, ad, q, qd, yr, ydr, yddr, s)
+    out = np.empty(2 * N + s.shape[0])
+    tau = u + dist_eval(dd, t)
+    qdd, ok = kn.forward_dynamics(q, qd, tau, ad)
+    out[:N] = qd
+    out[N : 2 * N] = qdd
+    out[2 * N :] = (s_new - s) / cd.Ts
+    return out, ok and cst == 0

@@ -1,0 +1,217 @@
+"""Linear analysis of a scenario's closed loop: why it closes or diverges, in numbers.
+
+For each run's controller, the sampled-data closed loop (plant over one Ts under
+zero-order hold, then the controller update) is linearised numerically about the rest
+configuration q = (θ, 0), q̇ = 0, with a constant reference y_r = θ and no disturbance
+(an equilibrium of every law here).  The augmented state is [q, q̇, controller state].
+Reported per θ2:
+
+- ``rho``: spectral radius of that one-sample map (> 1: the loop is unstable);
+- ``rho_ideal``: the same with A of eq. (7) known exactly (no learning, no observer);
+- ``rho_ideal_no_uin``: A known exactly and u_in = 0 (what is left is the sampling);
+- ``max_re_ct``: the largest real part of the continuous-time closed loop (Ts → 0), for
+  the design and for the ideal law.
+
+The linearisation uses central differences of the compiled map (step 1e-7 relative),
+which is accurate to about 1e-8 here, far below the margins that matter.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..control import BuiltinController
+from ..control.reference import RefData
+from ..model import FlexibleArm
+from ..sim import _loop
+from ..sim.disturbance import DistData
+
+
+@dataclass
+class LoopAnalysis:
+    name: str
+    theta2: np.ndarray
+    rho: np.ndarray
+    rho_ideal: np.ndarray
+    rho_ideal_no_uin: np.ndarray
+    max_re_ct: np.ndarray
+    max_re_ct_ideal: np.ndarray
+    max_re_ct_ideal_no_uin: np.ndarray
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def worst(self) -> dict:
+        return {
+            "rho": float(np.nanmax(self.rho)),
+            "rho_ideal": float(np.nanmax(self.rho_ideal)),
+            "max_re_ct": float(np.nanmax(self.max_re_ct)),
+            "max_re_ct_ideal": float(np.nanmax(self.max_re_ct_ideal)),
+            "rho_ideal_no_uin": float(np.nanmax(self.rho_ideal_no_uin)),
+            "max_re_ct_ideal_no_uin": float(np.nanmax(self.max_re_ct_ideal_no_uin)),
+        }
+
+
+def _equilibrium(arm: FlexibleArm, ctrl: BuiltinController, theta: np.ndarray):
+    n, N = arm.n, arm.N
+    x = np.zeros(2 * N)
+    x[:n] = theta
+    s = ctrl.init_state(0.0, x[:N], x[N:], None)
+    rd = RefData(np.zeros(n), np.zeros(n), np.zeros(n), theta.copy())
+    dd = DistData(0.0, 0.0, 0.0, 0.0, np.zeros(n))
+    return x, s, rd, dd
+
+
+def sampled_jacobian(arm: FlexibleArm, ctrl: BuiltinController, theta, nsub: int) -> np.ndarray:
+    """Jacobian of the one-sample closed-loop map at the rest equilibrium θ."""
+    theta = np.asarray(theta, dtype=float)
+    x, s, rd, dd = _equilibrium(arm, ctrl, theta)
+    nx, ns = x.size, s.size
+    z0 = np.concatenate([x, s])
+    J = np.zeros((nx + ns, nx + ns))
+    cd, ad = ctrl.data, arm.data
+
+    def fmap(z):
+        xn, sn, st = _loop.one_sample(ad, cd, rd, dd, z[:nx].copy(), z[nx:].copy(), 0.0, nsub, 1e12)
+        return np.concatenate([xn, sn]), st
+
+    for k in range(nx + ns):
+        h = 1e-7 * max(1.0, abs(z0[k]))
+        zp = z0.copy()
+        zm = z0.copy()
+        zp[k] += h
+        zm[k] -= h
+        fp, s1 = fmap(zp)
+        fm, s2 = fmap(zm)
+        if s1 != 0 or s2 != 0:
+            return np.full((nx + ns, nx + ns), np.nan)
+        J[:, k] = (fp - fm) / (2 * h)
+    return J
+
+
+def continuous_jacobian(arm: FlexibleArm, ctrl: BuiltinController, theta) -> np.ndarray:
+    """Jacobian of the continuous-time closed-loop field (forward-Euler laws un-discretised)."""
+    theta = np.asarray(theta, dtype=float)
+    if ctrl.adaptation != "euler":
+        ctrl = ctrl.replace(adaptation="euler")
+    x, s, rd, dd = _equilibrium(arm, ctrl, theta)
+    nx, ns = x.size, s.size
+    z0 = np.concatenate([x, s])
+    J = np.zeros((nx + ns, nx + ns))
+    for k in range(nx + ns):
+        h = 1e-7 * max(1.0, abs(z0[k]))
+        zp = z0.copy()
+        zm = z0.copy()
+        zp[k] += h
+        zm[k] -= h
+        fp, ok1 = _loop.closed_loop_field(arm.data, ctrl.data, rd, dd, zp[:nx].copy(), zp[nx:].copy(), 0.0)
+        fm, ok2 = _loop.closed_loop_field(arm.data, ctrl.data, rd, dd, zm[:nx].copy(), zm[nx:].copy(), 0.0)
+        if not (ok1 and ok2):
+            return np.full((nx + ns, nx + ns), np.nan)
+        J[:, k] = (fp - fm) / (2 * h)
+    return J
+
+
+def active_states(arm: FlexibleArm, ctrl: BuiltinController) -> np.ndarray:
+    """Indices of the augmented state that the law uses (x̂2, ω̂ only with the NN; Ẑ only
+    with the observer): unused controller states are constants and would add eigenvalues
+    exactly at 1 (sampled) or 0 (continuous)."""
+    n, N = arm.n, arm.N
+    P = ctrl.data.centers.shape[0]
+    idx = list(range(2 * N))
+    base = 2 * N
+    if ctrl.data.use_nn:
+        idx += list(range(base, base + n + P * n))
+    if ctrl.data.use_dob:
+        idx += list(range(base + n + P * n, base + 2 * n + P * n))
+    return np.array(idx)
+
+
+def _spectrum(J: np.ndarray, idx: np.ndarray) -> np.ndarray | None:
+    if not np.all(np.isfinite(J)):
+        return None
+    return np.linalg.eigvals(J[np.ix_(idx, idx)])
+
+
+def _rho(J, idx) -> float:
+    ev = _spectrum(J, idx)
+    return float("nan") if ev is None else float(np.abs(ev).max())
+
+
+def _maxre(J, idx) -> float:
+    ev = _spectrum(J, idx)
+    return float("nan") if ev is None else float(ev.real.max())
+
+
+def analyze_controller(
+    arm: FlexibleArm, ctrl: BuiltinController, nsub: int, theta2_grid=None, name: str = ""
+) -> LoopAnalysis:
+    """Spectral radius and continuous-time stability over θ2 (θ1 does not matter)."""
+    if theta2_grid is None:
+        theta2_grid = np.linspace(-np.pi, np.pi, 13)
+    theta2_grid = np.asarray(theta2_grid, dtype=float)
+    ideal = ctrl.replace(compensation="model", input_gain="io", nn=None, k_d2=None, name="ideal")
+    ideal0 = ideal.replace(internal=None, name="ideal_no_uin")
+    cols = {k: [] for k in ("rho", "rho_i", "rho_i0", "re", "re_i", "re_i0")}
+    for th2 in theta2_grid:
+        theta = np.zeros(arm.n)
+        if arm.n > 1:
+            theta[1] = th2
+        for tag, c in (("", ctrl), ("_i", ideal), ("_i0", ideal0)):
+            idx = active_states(arm, c)
+            cols["rho" + tag].append(_rho(sampled_jacobian(arm, c, theta, nsub), idx))
+            cols["re" + tag].append(_maxre(continuous_jacobian(arm, c, theta), idx))
+    notes = []
+    if ctrl.compensation == "nn":
+        notes.append(
+            "NN weights enter as states; at ω̂ = 0 their own modes sit at 1 − Ts·γ·ξ (marginal), "
+            "so rho >= that value even when the plant loop is stable"
+        )
+    a = {k: np.array(v) for k, v in cols.items()}
+    return LoopAnalysis(
+        name or ctrl.name, theta2_grid, a["rho"], a["rho_i"], a["rho_i0"], a["re"], a["re_i"], a["re_i0"], notes
+    )
+
+
+def analyze_setup(setup, theta2_grid=None) -> dict:
+    """Zero dynamics for α and the loop analysis of every run of a scenario."""
+    arm = setup.arm
+    c0 = next(iter(setup.controllers.values()))
+    dt = setup.cfg["sim"]["dt"]
+    nsub = round(c0.sample_period / dt)
+    zd = [arm.zero_dynamics(c0.alpha, theta=np.array([0.0, th])[: arm.n]) for th in (0.0, np.pi / 2)]
+    loops = {name: analyze_controller(arm, ctrl, nsub, theta2_grid, name) for name, ctrl in setup.controllers.items()}
+    return {"zero_dynamics": zd, "loops": loops}
+
+
+def format_analysis(result: dict, cfg: dict) -> str:
+    lines = [f"# analysis of {cfg['name']}: {cfg.get('title', '')}", ""]
+    lines.append("Zero dynamics of y = θ + Cδ (linearised at rest):")
+    for zd in result["zero_dynamics"]:
+        lines.append(f"  θ = {np.round(zd.theta, 3).tolist()}: {zd}")
+    lines.append("")
+    lines.append(
+        "Closed loop linearised at rest (reference held).  rho: spectral radius of the one-sample "
+        "map (> 1 = unstable); Re: largest real part (1/s) of the continuous-time loop (Ts -> 0).  "
+        "design = the scenario's law; ideal = A of eq. (7) known exactly, B = H11 + C H21, with the "
+        "scenario's u_in; ideal0 = the same with u_in = 0."
+    )
+    for name, la in result["loops"].items():
+        lines.append(f"  {name}:")
+        lines.append("     θ2 (rad)  rho design  rho ideal  rho ideal0   Re design   Re ideal  Re ideal0")
+        for i, th in enumerate(la.theta2):
+            lines.append(
+                f"    {th:+8.3f}  {la.rho[i]:10.4f} {la.rho_ideal[i]:10.4f} {la.rho_ideal_no_uin[i]:11.4f}"
+                f"  {la.max_re_ct[i]:+10.3f} {la.max_re_ct_ideal[i]:+10.3f} {la.max_re_ct_ideal_no_uin[i]:+10.3f}"
+            )
+        w = la.worst
+        verdict = "UNSTABLE" if w["rho"] > 1 + 1e-9 else "locally stable"
+        lines.append(
+            f"    worst over θ2: rho design {w['rho']:.4f} ({verdict}), ideal {w['rho_ideal']:.4f}, "
+            f"ideal0 {w['rho_ideal_no_uin']:.4f}; Re design {w['max_re_ct']:+.3f}, ideal "
+            f"{w['max_re_ct_ideal']:+.3f}, ideal0 {w['max_re_ct_ideal_no_uin']:+.3f} 1/s"
+        )
+        for note in la.notes:
+            lines.append(f"    note: {note}")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,149 @@
+"""Build the arm, controllers, reference and disturbance of a scenario, and run it."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..control import (
+    BuiltinController,
+    InternalGains,
+    NNParams,
+    RBFNetwork,
+    SinusoidalReference,
+    composite_learning,
+    error_learning,
+    grid_centers,
+    no_observer,
+    observer_control,
+    place_internal_poles,
+)
+from ..errors import ParameterError
+from ..model import FlexibleArm, deluca_siciliano_arm, paper_arm
+from ..sim import SimulationResult, SinusoidalDisturbance, simulate
+from .scenario import RUNS, load_scenario
+
+PRESETS = {"paper": paper_arm, "deluca_siciliano": deluca_siciliano_arm}
+
+
+@dataclass
+class Setup:
+    """Everything a scenario builds: the arm, one controller per run, the signals."""
+
+    cfg: dict
+    arm: FlexibleArm
+    controllers: dict[str, BuiltinController]
+    reference: SinusoidalReference
+    disturbance: SinusoidalDisturbance
+
+
+def build_arm(cfg: dict) -> FlexibleArm:
+    a = cfg["arm"]
+    if a["preset"] not in PRESETS:
+        raise ParameterError(f"unknown arm.preset {a['preset']!r}; valid: {', '.join(PRESETS)}")
+    params = PRESETS[a["preset"]](n_modes=a["n_modes"], damping_ratio=a["damping_ratio"], gravity=a["gravity"])
+    return FlexibleArm(params, inertia=a["inertia"])
+
+
+def build_internal(cfg: dict, arm: FlexibleArm) -> InternalGains | None:
+    mode = cfg["controller"]["internal"]["mode"]
+    if mode == "printed":
+        g = InternalGains.printed()
+        if g.k_delta.shape != (arm.n, arm.N - arm.n):
+            raise ParameterError(
+                "controller.internal.mode = 'printed' needs 2 links with 2 modes each "
+                f"(the paper's k_delta is 2x4); this arm has {arm.n} links, {arm.n_modes} modes"
+            )
+        return g
+    if mode == "pole_placement":
+        return place_internal_poles(arm, damping_ratio=cfg["controller"]["internal"]["damping_ratio"])
+    if mode == "none":
+        return None
+    raise ParameterError(f"unknown controller.internal.mode {mode!r}; valid: printed, pole_placement, none")
+
+
+def build(cfg: dict) -> Setup:
+    arm = build_arm(cfg)
+    n = arm.n
+    c = cfg["controller"]
+    common = dict(
+        sample_period=cfg["sim"]["sample_period"],
+        alpha=c["alpha"],
+        k1=c["k1"],
+        k2=c["k2"],
+        internal=build_internal(cfg, arm),
+        input_gain=c["input_gain"],
+        u_in=c["u_in"],
+        adaptation=c["adaptation"],
+        torque_limit=c["torque_limit"],
+    )
+    r = cfg["reference"]
+    amp = np.broadcast_to(np.asarray(r["amplitude"], float), (n,))
+    freq = np.broadcast_to(np.asarray(r["frequency"], float), (n,))
+    reference = SinusoidalReference(amplitude=tuple(-amp), frequency=tuple(freq))
+    if cfg["case"] == 1:
+        nn_cfg = c["nn"]
+        net = RBFNetwork(
+            n=n,
+            input=nn_cfg["input"],
+            scale=tuple(nn_cfg["scale"]),
+            centers=grid_centers(2 * n, tuple(nn_cfg["levels"])),
+            width=nn_cfg["width"],
+        )
+        nn = NNParams(beta=nn_cfg["beta"], gamma=nn_cfg["gamma"], gamma_z=nn_cfg["gamma_z"], xi=nn_cfg["xi"], network=net)
+        controllers = {
+            "composite": composite_learning(arm, nn=nn, **common),
+            "error": error_learning(arm, nn=nn, **common),
+        }
+        disturbance = SinusoidalDisturbance.none()
+    else:
+        d = cfg["disturbance"]
+        disturbance = SinusoidalDisturbance(d["offset"], d["amplitude"], d["omega"], 0.0, tuple(d["joints"]))
+        controllers = {
+            "observer": observer_control(arm, k_d2=c["observer"]["k_d2"], **common),
+            "no_observer": no_observer(arm, **common),
+        }
+    assert tuple(controllers) == RUNS[cfg["case"]]
+    return Setup(cfg, arm, controllers, reference, disturbance)
+
+
+def run_setup(setup: Setup, *, progress: bool = False) -> dict[str, SimulationResult]:
+    s = setup.cfg["sim"]
+    out = {}
+    meta = {
+        "scenario": setup.cfg["name"],
+        "scenario_source": setup.cfg.get("source"),
+        "seed": setup.cfg["seed"],
+        "params": dataclasses.asdict(setup.arm.params),
+    }
+    for name, ctrl in setup.controllers.items():
+        out[name] = simulate(
+            setup.arm,
+            ctrl,
+            setup.reference,
+            t_final=s["t_final"],
+            dt=s["dt"],
+            disturbance=setup.disturbance,
+            integrator=s["integrator"],
+            max_state=s["max_state"],
+            progress=progress,
+            metadata={**meta, "run": name},
+        )
+    return out
+
+
+def run_scenario(name_or_path: str | Path, overrides: dict | None = None, **kw) -> dict[str, SimulationResult]:
+    """Run a built-in scenario (``flexarm list``) or a TOML file.
+
+    Returns results keyed ``composite`` and ``error`` (case 1) or ``observer`` and
+    ``no_observer`` (case 2).  ``overrides`` maps dotted keys (``"sim.t_final"``) to
+    values; keyword arguments do the same with a unique leaf name (``t_final=2.0``) or
+    ``section__key``.
+    """
+    ov = dict(overrides or {})
+    ov.update(kw)
+    cfg = load_scenario(name_or_path, ov)
+    return run_setup(build(cfg))

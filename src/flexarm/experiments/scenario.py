@@ -1,0 +1,234 @@
+"""Scenarios: validated TOML files describing one of the paper's two comparisons.
+
+A scenario is data (Drake-style): every number has a unit and a source, every open
+choice of spec §3 is a named field.  ``SCHEMA`` holds the defaults (the paper's printed
+values, spec §3); a file states what it changes.  Unknown keys are errors that name the
+nearest valid key.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+try:  # Python 3.11+
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover
+    import tomli as tomllib
+
+from .._validation import nearest, unknown_key_message
+from ..errors import ParameterError
+
+TWO_PI_INV = 1.0 / (2.0 * math.pi)
+
+#: Every key with its default (paper §6 / spec §3) and, in comments, its unit.
+SCHEMA: dict[str, Any] = {
+    "name": "",
+    "title": "",
+    "description": "",
+    "case": 1,  # 1: composite vs error learning (figs 4-7); 2: observer vs none (figs 8-11)
+    "literal": False,  # true: everything as printed in the paper
+    "departures": [],  # list of strings: how this scenario departs from the paper, and why
+    "seed": 0,  # no randomness in the built-in scenarios; recorded for reproducibility
+    "arm": {
+        "preset": "paper",  # paper | deluca_siciliano
+        "n_modes": 2,  # modes per link (paper: k_delta is 2x4)
+        "damping_ratio": 0.0,  # modal damping ratio zeta (spec §1: 0 and 0.02)
+        "inertia": "first_order",  # first_order (ref. [24]) | full
+        "gravity": 0.0,  # m/s^2; the paper's arm is horizontal
+    },
+    "sim": {
+        "t_final": 10.0,  # s
+        "sample_period": 0.01,  # Ts (s), paper §6
+        "dt": 0.001,  # RK4 step (s), divides Ts
+        "integrator": "rk4",  # rk4 | solve_ivp
+        "max_state": 1.0e6,  # |x_i| beyond this = diverged
+    },
+    "reference": {
+        "amplitude": 1.0,  # rad: y_r = -amplitude cos(2 pi frequency t), paper §6
+        "frequency": 1.0,  # Hz
+    },
+    "disturbance": {  # case 2 only: f_d = offset + amplitude sin(omega t) (N m)
+        "offset": 0.5,
+        "amplitude": 0.5,
+        "omega": 1.0,  # rad/s
+        "joints": [1, 2],  # which joints f_d acts on (printed as a scalar; spec §3: both)
+    },
+    "controller": {
+        "alpha": [0.9, 0.81],  # output redefinition, paper §6
+        "k1": [6.0, 60.0],  # 1/s, diagonal (case 1 printed; case 2 files override)
+        "k2": [1.0, 30.0],  # 1/s
+        "input_gain": "io",  # io: B = H11 + C H21 (eq. 8) | rigid: B = M11^-1
+        "u_in": "sampled",  # sampled | continuous
+        "adaptation": "euler",  # euler | exact
+        "torque_limit": math.inf,  # N m
+        "internal": {
+            "mode": "printed",  # printed (paper §6) | pole_placement | none
+            "damping_ratio": 0.5,  # pole_placement: keep the frequencies, add this damping
+        },
+        "nn": {
+            "beta": 10.0,  # 1/s, eq. (25)
+            "gamma": 0.5,  # eq. (28)
+            "gamma_z": 10.0,  # eq. (28); error learning uses 0
+            "xi": 0.2,  # 1/s, eq. (28)
+            "width": 1.0,  # b, in scaled input units
+            "input": "y_ydot",  # y_ydot | e1_e2
+            "scale": [1.0, 1.0, TWO_PI_INV, TWO_PI_INV],  # z_bar = scale * z
+            "levels": [-1.0, 0.0, 1.0],  # centres: grid of these levels on every input axis (3^4 = 81)
+        },
+        "observer": {
+            "k_d2": [5.0, 5.0],  # 1/s, eq. (41)
+        },
+    },
+}
+
+RUNS = {1: ("composite", "error"), 2: ("observer", "no_observer")}
+
+
+def _merge(base: dict, new: dict, schema: dict, where: str) -> None:
+    for key, val in new.items():
+        if key not in schema:
+            raise ParameterError(unknown_key_message(key, schema, where or "scenario"))
+        if isinstance(schema[key], dict):
+            if not isinstance(val, dict):
+                raise ParameterError(f"scenario key {where + '.' if where else ''}{key} must be a table")
+            _merge(base[key], val, schema[key], f"{where}.{key}" if where else key)
+        else:
+            base[key] = val
+
+
+def leaf_paths(schema: dict = SCHEMA, prefix: str = "") -> list[str]:
+    out = []
+    for k, v in schema.items():
+        path = f"{prefix}.{k}" if prefix else k
+        if isinstance(v, dict):
+            out += leaf_paths(v, path)
+        else:
+            out.append(path)
+    return out
+
+
+def resolve_key(key: str) -> str:
+    """Map ``t_final``, ``sim.t_final`` or ``sim__t_final`` to the dotted schema path."""
+    key = key.replace("__", ".")
+    paths = leaf_paths()
+    if key in paths:
+        return key
+    matches = [p for p in paths if p.endswith("." + key)]
+    if len(matches) == 1:
+        return matches[0]
+    if len(matches) > 1:
+        raise ParameterError(f"ambiguous scenario key {key!r}; use one of {', '.join(matches)}")
+    near = nearest(key, paths + [p.rsplit(".", 1)[-1] for p in paths])
+    hint = f"; did you mean {near!r}?" if near else ""
+    raise ParameterError(f"unknown scenario key {key!r}{hint} (valid: {', '.join(paths)})")
+
+
+def set_path(cfg: dict, path: str, value) -> None:
+    parts = path.split(".")
+    d = cfg
+    for p in parts[:-1]:
+        d = d[p]
+    old = SCHEMA
+    for p in parts:
+        old = old[p]
+    d[parts[-1]] = _coerce(value, old, path)
+
+
+def _coerce(value, default, path):
+    """Parse CLI strings (TOML literal syntax) and check the type against the default."""
+    if isinstance(value, str) and not isinstance(default, str):
+        try:
+            value = tomllib.loads(f"v = {value}")["v"]
+        except tomllib.TOMLDecodeError:
+            if value.lower() in ("inf", "+inf"):
+                value = math.inf
+            else:
+                raise ParameterError(f"scenario key {path}: cannot parse {value!r} as a TOML value") from None
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise ParameterError(f"scenario key {path} must be true or false, got {value!r}")
+    elif isinstance(default, int | float) and not isinstance(default, bool):
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ParameterError(f"scenario key {path} must be a number, got {value!r}")
+    elif isinstance(default, list) and not isinstance(value, list):
+        if isinstance(value, int | float) and not isinstance(value, bool):
+            value = [value]
+        else:
+            raise ParameterError(f"scenario key {path} must be a list, got {value!r}")
+    return value
+
+
+def builtin_names() -> list[str]:
+    folder = resources.files("flexarm") / "scenarios"
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+def load_scenario(name_or_path: str | Path, overrides: dict | None = None) -> dict:
+    """Return the full, validated scenario dict (defaults filled in)."""
+    text = None
+    path = Path(str(name_or_path))
+    if str(name_or_path) in builtin_names():
+        text = (resources.files("flexarm") / "scenarios" / f"{name_or_path}.toml").read_text(encoding="utf-8")
+        source = f"builtin:{name_or_path}"
+    elif path.suffix == ".toml" and path.is_file():
+        text = path.read_text(encoding="utf-8")
+        source = str(path)
+    else:
+        near = nearest(str(name_or_path), builtin_names())
+        hint = f"; did you mean {near!r}?" if near else ""
+        raise ParameterError(
+            f"unknown scenario {str(name_or_path)!r}{hint} (built-in: {', '.join(builtin_names())}; "
+            "or give the path of a .toml file)"
+        )
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ParameterError(f"scenario {source}: invalid TOML: {exc}") from None
+    cfg = copy.deepcopy(SCHEMA)
+    _merge(cfg, data, SCHEMA, "")
+    for key, value in (overrides or {}).items():
+        set_path(cfg, resolve_key(key), value)
+    if not cfg["name"]:
+        cfg["name"] = path.stem if source != f"builtin:{name_or_path}" else str(name_or_path)
+    if cfg["case"] not in RUNS:
+        raise ParameterError(f"scenario {cfg['name']}: case must be 1 or 2, got {cfg['case']!r}")
+    cfg["source"] = source
+    return cfg
+
+
+def dump_toml(cfg: dict) -> str:
+    """A TOML rendering of a scenario dict (for results folders)."""
+
+    def fmt(v):
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, float):
+            if math.isinf(v):
+                return "inf" if v > 0 else "-inf"
+            return repr(v)
+        if isinstance(v, int):
+            return str(v)
+        if isinstance(v, str):
+            return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+        if isinstance(v, list):
+            return "[" + ", ".join(fmt(x) for x in v) + "]"
+        raise TypeError(type(v))
+
+    lines: list[str] = []
+
+    def emit(d, prefix):
+        for k, v in d.items():
+            if not isinstance(v, dict) and k != "source":
+                lines.append(f"{k} = {fmt(v)}")
+        for k, v in d.items():
+            if isinstance(v, dict):
+                lines.append("")
+                lines.append(f"[{prefix + '.' if prefix else ''}{k}]")
+                emit(v, f"{prefix + '.' if prefix else ''}{k}")
+
+    emit(cfg, "")
+    return "\n".join(lines) + "\n"
