@@ -14,6 +14,20 @@ from .model import (
 
 __version__ = "0.1.0"
 
+
+def run_scenario(name_or_path, overrides=None, **kw):
+    """Run a scenario; see :func:`flexarm.experiments.runner.run_scenario`."""
+    from .experiments.runner import run_scenario as _run
+
+    return _run(name_or_path, overrides, **kw)
+
+
+def simulate(*args, **kw):
+    """The sampled-data simulator; see :func:`flexarm.sim.simulate`."""
+    from .sim import simulate as _sim
+
+    return _sim(*args, **kw)
+
 __all__ = [
     "ArmParams",
     "FlexibleArm",
@@ -21,4 +35,6 @@ __all__ = [
     "__version__",
     "deluca_siciliano_arm",
     "paper_arm",
+    "run_scenario",
+    "simulate",
 ]

@@ -94,6 +94,15 @@ def place_internal_poles(arm: FlexibleArm, poles=None, damping_ratio: float = 0.
     poles = np.asarray(poles, dtype=complex)
     if poles.shape != (2 * nd,):
         raise v.DimensionError(f"place_internal_poles: need {2 * nd} poles, got {poles.shape}")
-    res = place_poles(A, B, poles)
+    import warnings
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        res = place_poles(A, B, poles)
     K = -res.gain_matrix
-    return InternalGains(K[:, :nd], K[:, nd:], f"pole placement at {np.round(poles, 3).tolist()}")
+    achieved = np.sort_complex(np.linalg.eigvals(A + B @ K))
+    note = f"; place_poles: {caught[0].message}" if caught else ""
+    return InternalGains(
+        K[:, :nd], K[:, nd:],
+        f"pole placement on the linearised internal dynamics, achieved poles {np.round(achieved, 2).tolist()}{note}",
+    )

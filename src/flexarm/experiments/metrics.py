@@ -32,6 +32,7 @@ def run_metrics(res: SimulationResult, settle: float = 2.0) -> dict:
         "max_e_late": np.abs(e[late]).max(axis=0).tolist() if late.any() else None,
         "max_u": np.abs(res.u).max(axis=0).tolist() if res.u.shape[0] else [None] * n,
         "max_delta": float(np.abs(res.q[:, n:]).max()) if res.q.shape[1] > n and res.q.shape[0] else 0.0,
+        "max_tip_deflection": tip_deflection(res),
         "settle": settle,
     }
     return out
@@ -45,3 +46,19 @@ def compare(a: dict, b: dict, late: bool = True) -> dict:
     ra = np.asarray(a[key])
     rb = np.asarray(b[key])
     return {"ratio": (ra / rb).tolist()}
+
+
+def tip_deflection(res: SimulationResult) -> list[float] | None:
+    """max_t |w_i(l_i, t)| = |Σ_j φ_ij(l_i) δ_ij| per link (m), from the result's metadata."""
+    vals = res.metadata.get("tip_shape_values")
+    if vals is None or not res.q.shape[0]:
+        return None
+    n = res.n
+    out = []
+    col = n
+    for e in vals:
+        m = len(e)
+        w = res.q[:, col : col + m] @ np.asarray(e, dtype=float) if m else np.zeros(res.q.shape[0])
+        out.append(float(np.abs(w).max()))
+        col += m
+    return out

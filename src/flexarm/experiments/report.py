@@ -30,12 +30,13 @@ def _fmt(v, digits=4):
     return f"{v:.{digits}g}"
 
 
-def estimate_correlation(res: SimulationResult) -> list[float] | None:
-    """Correlation of D̂ (observer estimate) with the true lumped unknown, per output."""
+def estimate_correlation(res: SimulationResult, settle: float = 2.0) -> list[float] | None:
+    """Correlation of D̂ (observer estimate) with the true lumped unknown per output, t >= settle."""
     d = res.diagnostics
-    if "observer_estimate" not in d or "true_unknown" not in d or len(res) < 10:
+    late = res.time >= settle
+    if "observer_estimate" not in d or "true_unknown" not in d or late.sum() < 10:
         return None
-    est, true = d["observer_estimate"], d["true_unknown"]
+    est, true = d["observer_estimate"][late], d["true_unknown"][late]
     out = []
     for i in range(est.shape[1]):
         a, b = est[:, i], true[:, i]
@@ -70,7 +71,7 @@ def verdict(case: int, metrics: dict[str, dict], results: dict[str, SimulationRe
     if case == 2:
         corr = estimate_correlation(results[a])
         if corr is not None:
-            txt += "; correlation of D̂ with the true lumped unknown: " + ", ".join(
+            txt += "; correlation of D̂ with the true lumped unknown after 2 s: " + ", ".join(
                 f"{c:.3f}" for c in corr
             )
     if better.all():
@@ -96,13 +97,13 @@ def scenario_section(cfg: dict, results: dict[str, SimulationResult], analysis_t
         lines += [f"- {d}" for d in cfg["departures"]]
     lines += [
         "",
-        "| run | status | t_fail (s) | RMS e [0,T] (rad) | RMS e [2 s,T] (rad) | max abs e [0,T] (rad) | max abs u (N·m) | max abs δ (m) |",
+        "| run | status | t_fail (s) | RMS e [0,T] (rad) | RMS e [2 s,T] (rad) | max abs e [0,T] (rad) | max abs u (N·m) | max tip deflection (m) |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for name, m in metrics.items():
         lines.append(
             f"| {LABELS.get(name, name)} | {m['status']} | {_fmt(m['t_fail'])} | {_fmt(m['rms_e'])} | "
-            f"{_fmt(m['rms_e_late'])} | {_fmt(m['max_e'])} | {_fmt(m['max_u'])} | {_fmt(m['max_delta'])} |"
+            f"{_fmt(m['rms_e_late'])} | {_fmt(m['max_e'])} | {_fmt(m['max_u'])} | {_fmt(m['max_tip_deflection'])} |"
         )
     lines += ["", f"**Paper's claim:** {CLAIMS[case]}.", "", f"**Here:** {v}: {why}."]
     if analysis_text:

@@ -370,6 +370,24 @@ def _per_link_figure(series, n: int, span, title: str, caption: str, getter, yla
     return fig
 
 
+def _clip_initial_transient(ax: Axes, t: np.ndarray, curves: list[np.ndarray]) -> None:
+    """Scale the axis to the curves after their first 2 % (the start-up spike of ÿ at t = 0
+    would otherwise flatten everything); say so on the axis."""
+    if not curves or t.size < 50:
+        return
+    k0 = max(1, int(0.02 * t.size))
+    late = _finite([c[k0:] for c in curves])
+    full = _finite(curves)
+    if late.size == 0:
+        return
+    lo, hi = float(late.min()), float(late.max())
+    span = max(hi - lo, 1e-9 * max(1.0, abs(hi)))
+    if full.min() < lo - 2 * span or full.max() > hi + 2 * span:
+        ax.set_ylim(lo - 0.3 * span, hi + 0.3 * span)
+        ax.text(0.99, 0.03, "initial transient clipped", transform=ax.transAxes, ha="right",
+                va="bottom", fontsize="small", color="0.3", style="italic")
+
+
 def _disturbance_figure(series, n: int, span, title: str) -> Figure:
     """Fig. 11: D̂_i of the observer run against the true lumped unknown it estimates."""
     fig, axes = new_figure(n, 1, figsize=(FIGSIZE[0], max(FIGSIZE[1], 1.9 * n + 1.2)))
@@ -400,6 +418,8 @@ def _disturbance_figure(series, n: int, span, title: str) -> Figure:
             )
         if (true is None or true.shape[1] <= i) and (est is None or est.shape[1] <= i):
             _no_data(ax, "observer_estimate / true_unknown")
+        else:
+            _clip_initial_transient(ax, src.t, [a[:, i] for a in (true, est) if a is not None and a.shape[1] > i])
         ax.set_ylabel(f"$\\hat{{D}}_{{{j}}}$ (rad/s$^2$)")
     if src.diverged and src.t_fail is not None:
         for ax in cols:

@@ -158,6 +158,7 @@ def simulate(
         "inertia": arm.inertia,
         "n_links": n,
         "n_modes": list(arm.n_modes),
+        "tip_shape_values": [md.tip_value.tolist() for md in arm.modes],  # φ_ij(l_i), for deflections
         "alpha": None if alpha is None else [float(a) for a in alpha],
         "disturbance": repr(disturbance),
         "reference": repr(reference),
