@@ -9,7 +9,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from .errors import FlexarmError
+from .errors import FlexarmError, SimulationError
 
 EPILOG = "Scenarios are built-in names (see `flexarm list`) or paths of TOML files."
 
@@ -112,6 +112,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
+    except SimulationError as exc:  # a run that could not proceed: a failure, not a usage error
+        print(f"flexarm: failed: {exc}", file=sys.stderr)
+        return 1
     except (_UsageError, FlexarmError, ValueError, TypeError) as exc:
         # bad scenario names, keys and values are usage errors
         print(f"flexarm: error: {exc}", file=sys.stderr)

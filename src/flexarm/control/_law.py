@@ -129,20 +129,20 @@ def outputs(C, q, qd, n):
 
 
 @njit(cache=True, nogil=True)
-def internal_torque(cd, q, qd):
-    n = cd.n
-    return mv(cd.k_delta, q, n) + mv(cd.k_delta_dot, qd, n)
+def internal_torque(k_delta, k_delta_dot, q, qd, n):
+    """u_in = k_δ δ + k_δ̇ δ̇ (eq. 13)."""
+    return mv(k_delta, q, n) + mv(k_delta_dot, qd, n)
 
 
 @njit(cache=True, nogil=True)
-def input_gain(cd, ad, q):
+def input_gain(mode, C, ad, q):
     """B used by the law: H11 + C H21 (eq. 8) or M11⁻¹; returns (B, ok)."""
-    n = cd.n
+    n = C.shape[0]
     M = kn.mass_matrix(q, ad)
     N = M.shape[0]
     B = np.empty((n, n))
     ok = True
-    if cd.input_gain == GAIN_IO:
+    if mode == GAIN_IO:
         # first n columns of H = M⁻¹ (M is SPD: Cholesky solves)
         Hc = np.empty((N, n))
         e = np.zeros(N)
@@ -156,7 +156,7 @@ def input_gain(cd, ad, q):
             for j in range(n):
                 acc = Hc[i, j]
                 for k in range(N - n):
-                    acc += cd.C[i, k] * Hc[n + k, j]
+                    acc += C[i, k] * Hc[n + k, j]
                 B[i, j] = acc
     else:
         M11 = np.empty((n, n))
@@ -196,7 +196,7 @@ def update(cd, ad, q, qd, yr, ydr, yddr, s):
     P = cd.centers.shape[0]
     diag = np.zeros(5 * n + n * n)
     s_new = s.copy()
-    u_in = internal_torque(cd, q, qd)
+    u_in = internal_torque(cd.k_delta, cd.k_delta_dot, q, qd, n)
     y, yd = outputs(cd.C, q, qd, n)
     status = 0
     if cd.kind == KIND_JOINT_PD:
@@ -206,7 +206,7 @@ def update(cd, ad, q, qd, yr, ydr, yddr, s):
         x2d = -mv(cd.k1, e1) + ydr
         e2 = yd - x2d
         x2d_dot = -mv(cd.k1, yd - ydr) + yddr
-        B, ok = input_gain(cd, ad, q)
+        B, ok = input_gain(cd.input_gain, cd.C, ad, q)
         if not ok:
             return np.zeros(n), np.zeros(n), u_in, s_new, diag, 1
         vv = -mv(cd.k2, e2) - e1 + x2d_dot

@@ -51,9 +51,9 @@ class NNParams:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "beta", v.positive("NNParams", "beta", self.beta, "1/s"))
-        object.__setattr__(self, "gamma", v.positive("NNParams", "gamma", self.gamma, "learning rate"))
+        object.__setattr__(self, "gamma", v.positive("NNParams", "gamma", self.gamma, "1/s² per unit ϑ e"))
         object.__setattr__(self, "gamma_z", v.nonnegative("NNParams", "gamma_z", self.gamma_z, "dimensionless"))
-        object.__setattr__(self, "xi", v.nonnegative("NNParams", "xi", self.xi, "1/s"))
+        object.__setattr__(self, "xi", v.nonnegative("NNParams", "xi", self.xi, "γξ in 1/s"))
         if not isinstance(self.network, RBFNetwork):
             raise TypeError("NNParams.network must be an RBFNetwork")
 

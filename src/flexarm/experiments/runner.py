@@ -89,7 +89,7 @@ def build(cfg: dict) -> Setup:
         net = RBFNetwork(
             n=n,
             input=nn_cfg["input"],
-            scale=tuple(nn_cfg["scale"]),
+            scale=tuple(nn_cfg["scale"]) if nn_cfg["scale"] else None,
             centers=grid_centers(2 * n, tuple(nn_cfg["levels"])),
             width=nn_cfg["width"],
         )

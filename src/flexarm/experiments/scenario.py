@@ -71,12 +71,12 @@ SCHEMA: dict[str, Any] = {
         },
         "nn": {
             "beta": 10.0,  # 1/s, eq. (25)
-            "gamma": 0.5,  # eq. (28)
+            "gamma": 0.5,  # eq. (28); the weights' decay rate is gamma*xi (1/s)
             "gamma_z": 10.0,  # eq. (28); error learning uses 0
-            "xi": 0.2,  # 1/s, eq. (28)
+            "xi": 0.2,  # eq. (28)
             "width": 1.0,  # b, in scaled input units
             "input": "y_ydot",  # y_ydot | e1_e2
-            "scale": [1.0, 1.0, TWO_PI_INV, TWO_PI_INV],  # z_bar = scale * z
+            "scale": [],  # z_bar = scale * z; [] = spec default [1 (n times), 1/(2 pi) (n times)]
             "levels": [-1.0, 0.0, 1.0],  # centres: grid of these levels on every input axis (3^4 = 81)
         },
         "observer": {

@@ -202,6 +202,55 @@ def _bias_fast(q, qd, n, ang, C):
 
 
 @njit(cache=True, nogil=True)
+def _mass_bias_fast(q, qd, n, ang, C):
+    """M and S together in one pass over the coefficients (the simulator's hot path)."""
+    N = q.shape[0]
+    f, nb, nk = _weights(q, n, ang, C)
+    na = ang.shape[0]
+    NN = N * N
+    M = np.zeros((N, N))
+    Mf = M.reshape(NN)
+    out = np.zeros(2 * N + nb)  # [Ṁq̇ | ∇(q̇ᵀMq̇) | Σ_k δ̃_k w_bk]
+    for b in range(nb):
+        srate = 0.0
+        if b > 0:
+            a = (b - 1) // 2
+            for m in range(n):
+                srate += ang[a, m] * qd[m]
+        for k in range(nk):
+            dk = 1.0 if k == 0 else q[n + k - 1]
+            ddk = 0.0 if k == 0 else qd[n + k - 1]
+            wm = f[b] * dk
+            r = b * nk + k
+            if b == 0 and k == 0:
+                for ij in range(NN):
+                    Mf[ij] += C[r, ij]
+                continue
+            tot = f[nb + b] * srate * dk + f[b] * ddk
+            w = 0.0
+            for i in range(N):
+                acc = 0.0
+                base = i * N
+                for j in range(N):
+                    c = C[r, base + j]
+                    Mf[base + j] += wm * c
+                    acc += c * qd[j]
+                w += qd[i] * acc
+                out[i] += tot * acc
+            out[2 * N + b] += dk * w
+            if k > 0:
+                out[N + n + k - 1] += f[b] * w
+    for a in range(na):
+        g = f[nb + 1 + 2 * a] * out[2 * N + 1 + 2 * a] + f[nb + 2 + 2 * a] * out[2 * N + 2 + 2 * a]
+        for m in range(n):
+            out[N + m] += ang[a, m] * g
+    S = np.empty(N)
+    for i in range(N):
+        S[i] = out[i] - 0.5 * out[N + i]
+    return M, S
+
+
+@njit(cache=True, nogil=True)
 def mass_matrix(q, d):
     """M(q), shape (N, N), symmetric (eq. 1)."""
     if d.fast:
@@ -518,8 +567,7 @@ def forward_dynamics(q, qd, tau_joint, d):
     """q̈ from eq. (1) for joint torques ``tau_joint`` (= u + f_d); returns (q̈, ok)."""
     N, n = d.N, d.n
     if d.fast:
-        M = _mass_fast(q, n, d.ang, d.coef)
-        S = _bias_fast(q, qd, n, d.ang, d.coef)
+        M, S = _mass_bias_fast(q, qd, n, d.ang, d.coef)
     else:
         M = mass_matrix_generic(q, d)
         S = bias_forces_generic(q, qd, d)

@@ -331,10 +331,11 @@ class FlexibleArm:
             C[i, sl.start - self.n : sl.stop - self.n] = alpha[i] / self.params.links[i].length * md.tip_value
         return C
 
-    def io_terms(self, q, qdot, alpha, f_d=None):
-        """(A, B) of eqs. (7)-(8): ``ÿ = A + B u + d``; A shape (n,), B shape (n, n).
+    def io_terms(self, q, qdot, alpha):
+        """(A, B) of eqs. (7)-(8): ``ÿ = A + B u + d``; A shape (n,) (rad/s²), B (n, n).
 
-        Gravity, when present, is included in A together with S, D q̇ and K q.
+        Gravity, when present, is included in A together with S, D q̇ and K q; the
+        disturbance term of eq. (9) is ``d = B f_d``.
         """
         q = self._q(q)
         qd = self._q(qdot, "qdot")
@@ -428,7 +429,11 @@ class FlexibleArm:
         return np.concatenate([theta, dl])
 
     def natural_frequencies(self, theta=None, joints: str = "locked") -> np.ndarray:
-        """Flexible-mode natural frequencies (Hz), ascending, at q = (θ, 0) (undamped).
+        """Flexible-mode natural frequencies (Hz), ascending, at rest (undamped).
+
+        At q = (θ, 0) for the horizontal arm; with gravity at the elastic equilibrium
+        (θ, δ*) of :meth:`equilibrium`, from M and K only (the gravity stiffness ∂G/∂q is
+        not included; :meth:`linearize` includes it).
 
         ``joints="locked"``: joints clamped at θ, eigenvalues of (K2, M22(θ)).
         ``joints="free"``: zero joint torque; the n rigid-body modes (ω = 0) are dropped.

@@ -161,14 +161,15 @@ class LinkModes:
 
     @cached_property
     def bending(self) -> np.ndarray:
-        """EI ∫φ_j'' φ_k'' dx (N m), shape (m, m); equals diag(m_link ω²) for exact modes."""
+        """EI ∫φ_j'' φ_k'' dx (N/m: φ is dimensionless, δ in m), shape (m, m); equals
+        diag(m_link ω²) for the exact modes."""
         x, w = self._quad
         d2 = self.shapes(x, 2)
         return self.EI * (d2 * w) @ d2.T
 
     @property
     def stiffness(self) -> np.ndarray:
-        """Diagonal of K2 for this link: m_link ω_j² (N m)."""
+        """Diagonal of K2 for this link: m_link ω_j² (N/m)."""
         return self.mass * self.omega**2
 
 

@@ -15,8 +15,10 @@ from dataclasses import dataclass, field
 from .. import _validation as v
 from ..errors import ParameterError
 
-#: Largest number of assumed modes per link.  Above this the clamped-mass
-#: eigenfunctions lose accuracy in double precision (beta*l > 20).
+#: Largest number of assumed modes per link.  The scaled shape evaluation stays exact
+#: well beyond (checked to 10 modes), but mode 6 of a link is already at
+#: hundreds of Hz for the paper's arm, where the fixed-step simulation would need
+#: sub-millisecond steps; beyond it the model is not what the toolkit is validated for.
 MAX_MODES = 6
 
 
