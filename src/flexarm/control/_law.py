@@ -138,11 +138,11 @@ def internal_torque(k_delta, k_delta_dot, q, qd, n):
 def input_gain(mode, C, ad, q):
     """B used by the law: H11 + C H21 (eq. 8) or M11⁻¹; returns (B, ok)."""
     n = C.shape[0]
-    M = kn.mass_matrix(q, ad)
-    N = M.shape[0]
     B = np.empty((n, n))
     ok = True
     if mode == GAIN_IO:
+        M = kn.mass_matrix(q, ad)
+        N = M.shape[0]
         # first n columns of H = M⁻¹ (M is SPD: Cholesky solves)
         Hc = np.empty((N, n))
         e = np.zeros(N)
@@ -159,10 +159,7 @@ def input_gain(mode, C, ad, q):
                     acc += C[i, k] * Hc[n + k, j]
                 B[i, j] = acc
     else:
-        M11 = np.empty((n, n))
-        for i in range(n):
-            for j in range(n):
-                M11[i, j] = M[i, j]
+        M11 = kn.joint_block(q, ad)
         e = np.zeros(n)
         for j in range(n):
             e[:] = 0.0

@@ -251,6 +251,26 @@ def _mass_bias_fast(q, qd, n, ang, C):
 
 
 @njit(cache=True, nogil=True)
+def joint_block(q, d):
+    """M11(q), the n x n joint block of M (cheaper than the whole M in the fast form)."""
+    n = d.n
+    if not d.fast:
+        return mass_matrix_generic(q, d)[:n, :n].copy()
+    N = d.N
+    C = d.coef
+    f, nb, nk = _weights(q, n, d.ang, C)
+    M11 = np.zeros((n, n))
+    for b in range(nb):
+        for k in range(nk):
+            w = f[b] if k == 0 else f[b] * q[n + k - 1]
+            r = b * nk + k
+            for i in range(n):
+                for j in range(n):
+                    M11[i, j] += w * C[r, i * N + j]
+    return M11
+
+
+@njit(cache=True, nogil=True)
 def mass_matrix(q, d):
     """M(q), shape (N, N), symmetric (eq. 1)."""
     if d.fast:

@@ -26,13 +26,21 @@ ST_TORQUE = 5
 
 @njit(cache=True, nogil=True)
 def _rhs(ad, dd, x, t, u_hold, kdel, kdeld, cont):
+    """ẋ = [q̇; q̈] with the held torque, the disturbance and (optionally) continuous u_in."""
     N = ad.N
     n = ad.n
-    q = x[:N].copy()
-    qd = x[N:].copy()
-    tau = u_hold + dist_eval(dd, t)
+    q = x[:N]
+    qd = x[N:]
+    fd = dist_eval(dd, t)
+    tau = np.empty(n)
+    for i in range(n):
+        tau[i] = u_hold[i] + fd[i]
     if cont:
-        tau = tau + _law.mv(kdel, q, n) + _law.mv(kdeld, qd, n)
+        for i in range(n):
+            acc = 0.0
+            for j in range(N - n):
+                acc += kdel[i, j] * q[n + j] + kdeld[i, j] * qd[n + j]
+            tau[i] += acc
     qdd, ok = kn.forward_dynamics(q, qd, tau, ad)
     out = np.empty(2 * N)
     out[:N] = qd
@@ -41,19 +49,32 @@ def _rhs(ad, dd, x, t, u_hold, kdel, kdeld, cont):
 
 
 @njit(cache=True, nogil=True)
-def rk4_step(ad, dd, x, t, h, u_hold, kdel, kdeld, cont):
-    k1, ok1 = _rhs(ad, dd, x, t, u_hold, kdel, kdeld, cont)
-    return rk4_rest(ad, dd, x, t, h, u_hold, kdel, kdeld, cont, k1, ok1)
+def rk4_rest(ad, dd, x, t, h, u_hold, kdel, kdeld, cont, k1, ok1):
+    """One classical RK4 step of length h from (t, x), given its first stage k1 = f(t, x)."""
+    m = x.shape[0]
+    xs = np.empty(m)
+    acc = k1.copy()
+    for i in range(m):
+        xs[i] = x[i] + 0.5 * h * k1[i]
+    k2, ok2 = _rhs(ad, dd, xs, t + 0.5 * h, u_hold, kdel, kdeld, cont)
+    for i in range(m):
+        xs[i] = x[i] + 0.5 * h * k2[i]
+        acc[i] += 2.0 * k2[i]
+    k3, ok3 = _rhs(ad, dd, xs, t + 0.5 * h, u_hold, kdel, kdeld, cont)
+    for i in range(m):
+        xs[i] = x[i] + h * k3[i]
+        acc[i] += 2.0 * k3[i]
+    k4, ok4 = _rhs(ad, dd, xs, t + h, u_hold, kdel, kdeld, cont)
+    for i in range(m):
+        xs[i] = x[i] + (h / 6.0) * (acc[i] + k4[i])
+    return xs, ok1 and ok2 and ok3 and ok4
 
 
 @njit(cache=True, nogil=True)
-def rk4_rest(ad, dd, x, t, h, u_hold, kdel, kdeld, cont, k1, ok1):
-    """RK4 step given its first stage k1 = f(t, x)."""
-    k2, ok2 = _rhs(ad, dd, x + 0.5 * h * k1, t + 0.5 * h, u_hold, kdel, kdeld, cont)
-    k3, ok3 = _rhs(ad, dd, x + 0.5 * h * k2, t + 0.5 * h, u_hold, kdel, kdeld, cont)
-    k4, ok4 = _rhs(ad, dd, x + h * k3, t + h, u_hold, kdel, kdeld, cont)
-    ok = ok1 and ok2 and ok3 and ok4
-    return x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4), ok
+def rk4_step(ad, dd, x, t, h, u_hold, kdel, kdeld, cont):
+    """One classical RK4 step of length h from (t, x) under the held torque."""
+    k1, ok1 = _rhs(ad, dd, x, t, u_hold, kdel, kdeld, cont)
+    return rk4_rest(ad, dd, x, t, h, u_hold, kdel, kdeld, cont, k1, ok1)
 
 
 @njit(cache=True, nogil=True)
