@@ -78,10 +78,20 @@ def choice(owner: str, name: str, value, valid: Sequence[str]) -> str:
     return value
 
 
+def _reject_bools(owner: str, name: str, value, unit: str) -> None:
+    """Booleans are not numbers (Python's True is an int): reject them inside arrays too."""
+    if isinstance(value, bool | np.bool_) or (isinstance(value, np.ndarray) and value.dtype.kind == "b"):
+        raise TypeError(f"{_where(owner, name)}: expected numbers ({unit}), got booleans")
+    if isinstance(value, list | tuple):
+        for item in value:
+            _reject_bools(owner, name, item, unit)
+
+
 def vector(owner: str, name: str, value, length: int, unit: str = "") -> np.ndarray:
     """Return a finite float vector of the given length (a copy)."""
     if isinstance(value, str):
         raise TypeError(f"{_where(owner, name)}: expected an array of numbers ({unit}), got str")
+    _reject_bools(owner, name, value, unit)
     try:
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError) as exc:
@@ -100,6 +110,7 @@ def vector(owner: str, name: str, value, length: int, unit: str = "") -> np.ndar
 def matrix(owner: str, name: str, value, shape: tuple[int, int], unit: str = "") -> np.ndarray:
     if isinstance(value, str):
         raise TypeError(f"{_where(owner, name)}: expected a matrix of numbers ({unit}), got str")
+    _reject_bools(owner, name, value, unit)
     try:
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError) as exc:
@@ -115,6 +126,7 @@ def gain_matrix(owner: str, name: str, value, n: int, unit: str = "") -> np.ndar
     """A gain given as a scalar, a length-n diagonal or an n x n symmetric positive definite matrix."""
     if isinstance(value, str | bool):
         raise TypeError(f"{_where(owner, name)}: expected a number, vector or matrix, got {value!r}")
+    _reject_bools(owner, name, value, unit)
     arr = np.array(value, dtype=float)
     if arr.ndim == 0:
         arr = arr * np.eye(n)

@@ -73,6 +73,8 @@ def _cmd_analyze(args) -> int:
     from .experiments.runner import build
     from .experiments.scenario import load_scenario
 
+    if args.points < 1:
+        raise _UsageError(f"--points must be an integer >= 1, got {args.points}")
     cfg = load_scenario(args.scenario, _overrides(args.set))
     setup = build(cfg)
     print(format_analysis(analyze_setup(setup, np.linspace(-np.pi, np.pi, args.points)), cfg), end="")

@@ -34,3 +34,7 @@ class ControllerError(SimulationError):
 
 class UnstableClosedLoopError(ParameterError):
     """The linearised sampled-data closed loop of a design is unstable."""
+
+
+class SingularInputGainError(SimulationError):
+    """The input gain B of a built-in law is singular at the current state."""

@@ -121,6 +121,24 @@ def solve_small(A, b):
 
 
 @njit(cache=True, nogil=True)
+def saturate(u_ex, u_in, lim):
+    """Clip u = u_ex + u_in to |u_i| <= lim, attributing the cut to u_ex; (u_ex, u)."""
+    n = u_ex.shape[0]
+    ue = u_ex.copy()
+    u = np.empty(n)
+    for i in range(n):
+        tot = ue[i] + u_in[i]
+        if tot > lim:
+            tot = lim
+            ue[i] = lim - u_in[i]
+        elif tot < -lim:
+            tot = -lim
+            ue[i] = -lim - u_in[i]
+        u[i] = tot
+    return ue, u
+
+
+@njit(cache=True, nogil=True)
 def outputs(C, q, qd, n):
     """y = θ + Cδ and ẏ (eq. 5)."""
     y = q[:n] + mv(C, q, n)
@@ -234,7 +252,8 @@ def update(cd, ad, q, qd, yr, ydr, yddr, s):
         u_ex, oks = solve_small(B, vv)
         if not oks:
             return np.zeros(n), np.zeros(n), u_in, s_new, diag, 1
-        bu = mv(B, u_ex)
+        u_ex, _u = saturate(u_ex, u_in, cd.torque_limit)
+        bu = mv(B, u_ex)  # the estimators see the torque actually applied
         # adaptive laws (25), (28), (41)
         if cd.use_nn:
             x2h = s[:n]
@@ -271,13 +290,7 @@ def update(cd, ad, q, qd, yr, ydr, yddr, s):
         diag[2 * n : 3 * n] = est
         diag[3 * n : 4 * n] = dhat
         diag[5 * n :] = B.reshape(n * n)
-    lim = cd.torque_limit
-    for i in range(n):
-        tot = u_ex[i] + u_in[i]
-        if tot > lim or tot < -lim:
-            # saturate the total torque, attributing the cut to u_ex
-            u_ex[i] = min(max(tot, -lim), lim) - u_in[i]
-    u = u_ex + u_in
+    u_ex, u = saturate(u_ex, u_in, cd.torque_limit)
     if not np.all(np.isfinite(u)):
         status = 2
     diag[:n] = u_ex

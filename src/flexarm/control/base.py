@@ -25,7 +25,7 @@ class Controller(ABC):
     """Base class of discrete-time controllers (see the module docstring)."""
 
     sample_period: float
-    name: str = "controller"
+    name: str = ""  # shown in messages and metadata; the class name when empty
 
     @abstractmethod
     def init_state(self, t0: float, q: np.ndarray, qdot: np.ndarray, ref) -> Any:

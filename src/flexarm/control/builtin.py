@@ -194,9 +194,9 @@ class BuiltinController(Controller):
             np.asarray(state, float),
         )
         if status == 1:
-            from ..errors import SimulationError
+            from ..errors import SingularInputGainError
 
-            raise SimulationError(
+            raise SingularInputGainError(
                 f"{self.name}: input gain B is singular at t={t:.6g} s, θ={np.asarray(q)[: self.arm.n]}, "
                 f"δ={np.asarray(q)[self.arm.n :]}; a smaller alpha keeps B invertible"
             )

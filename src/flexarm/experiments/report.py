@@ -61,17 +61,19 @@ def verdict(case: int, metrics: dict[str, dict], results: dict[str, SimulationRe
         return "does not hold", f"{LABELS[a]} diverges at t = {_fmt(ma['t_fail'])} s, {LABELS[b]} does not"
     if mb["status"] != "ok":
         return "holds (trivially)", f"{LABELS[b]} diverges at t = {_fmt(mb['t_fail'])} s, {LABELS[a]} does not"
-    ra = np.asarray(ma["rms_e_late"] or ma["rms_e"])
-    rb = np.asarray(mb["rms_e_late"] or mb["rms_e"])
+    late = ma["rms_e_late"] is not None and mb["rms_e_late"] is not None
+    ra = np.asarray(ma["rms_e_late"] if late else ma["rms_e"])
+    rb = np.asarray(mb["rms_e_late"] if late else mb["rms_e"])
     ratio = ra / rb
     better = ratio < 1.0
-    txt = "RMS error ratio " + f"{LABELS[a]} / {LABELS[b]} after 2 s: " + ", ".join(
+    window = f"after {ma['settle']:g} s" if late else "over [0, T] (the run is shorter than the settling window)"
+    txt = "RMS error ratio " + f"{LABELS[a]} / {LABELS[b]} {window}: " + ", ".join(
         f"y{i + 1} {r:.3g}" for i, r in enumerate(ratio)
     )
     if case == 2:
-        corr = estimate_correlation(results[a])
+        corr = estimate_correlation(results[a], ma["settle"])
         if corr is not None:
-            txt += "; correlation of D̂ with the true lumped unknown after 2 s: " + ", ".join(
+            txt += f"; correlation of D̂ with the true lumped unknown after {ma['settle']:g} s: " + ", ".join(
                 f"{c:.3f}" for c in corr
             )
     if better.all():

@@ -97,7 +97,7 @@ def _merge(base: dict, new: dict, schema: dict, where: str) -> None:
                 raise ParameterError(f"scenario key {where + '.' if where else ''}{key} must be a table")
             _merge(base[key], val, schema[key], f"{where}.{key}" if where else key)
         else:
-            base[key] = val
+            base[key] = _coerce(val, schema[key], f"{where}.{key}" if where else key)
 
 
 def leaf_paths(schema: dict = SCHEMA, prefix: str = "") -> list[str]:
@@ -156,9 +156,13 @@ def _coerce(value, default, path):
             raise ParameterError(f"scenario key {path} must be a number, got {value!r}")
     elif isinstance(default, list) and not isinstance(value, list):
         if isinstance(value, int | float) and not isinstance(value, bool):
-            value = [value]
+            # a scalar gain means the same value on every link; a scalar joint number is a list of one
+            floats = bool(default) and all(isinstance(x, float) for x in default)
+            value = [float(value)] * len(default) if floats else [value]
         else:
             raise ParameterError(f"scenario key {path} must be a list, got {value!r}")
+    elif isinstance(default, str) and not isinstance(value, str):
+        raise ParameterError(f"scenario key {path} must be a string, got {value!r}")
     return value
 
 

@@ -185,7 +185,8 @@ def run_builtin(ad, cd, rd, dd, x0, K, nsub, max_state):
             break
         x = xn
         s = s_new
-    _ = zero_n
+    if status == OK:
+        x_fail = x.copy()  # the last (finite) state of a run that did not fail
     return X, U, YR, YRD, FD, TRUE, DIAG, status, comp, k_last, t_fail, x_fail
 
 

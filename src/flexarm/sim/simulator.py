@@ -17,7 +17,7 @@ import numpy as np
 from .. import __version__
 from .. import _validation as v
 from ..control import BuiltinController, Controller, SinusoidalReference
-from ..errors import ControllerError, ParameterError, SimulationDiverged, SimulationError
+from ..errors import ControllerError, ParameterError, SimulationDiverged, SimulationError, SingularInputGainError
 from ..model import FlexibleArm
 from ..model import _kernels as kn
 from . import _loop
@@ -49,9 +49,30 @@ def _steps(Ts: float, dt: float | None) -> tuple[float, int]:
     return Ts / nsub, nsub
 
 
+def _name(controller) -> str:
+    return getattr(controller, "name", "") or type(controller).__name__
+
+
+def _ref_sample(reference, t: float, n: int):
+    """(y_r, ẏ_r, ÿ_r) at t, checked: three finite arrays of shape (n,)."""
+    ref = reference(t)
+    if not isinstance(ref, tuple | list) or len(ref) != 3:
+        got = f"{len(ref)} items" if isinstance(ref, tuple | list) else type(ref).__name__
+        raise ParameterError(f"reference must return (y_r, ẏ_r, ÿ_r) (rad, rad/s, rad/s²), got {got} at t={t:g} s")
+    out = []
+    for name, r in zip(("y_r", "ẏ_r", "ÿ_r"), ref, strict=True):
+        a = np.asarray(r, dtype=float)
+        if a.shape != (n,):
+            raise ParameterError(f"reference returned {name} of shape {a.shape}, expected ({n},) at t={t:g} s")
+        if not np.all(np.isfinite(a)):
+            raise ParameterError(f"reference returned non-finite {name} = {a} at t={t:g} s")
+        out.append(a)
+    return tuple(out)
+
+
 def default_initial_state(arm: FlexibleArm, reference) -> np.ndarray:
     """θ(0) = y_r(0), δ(0) = 0, q̇(0) = 0 (spec §3; the paper is silent)."""
-    yr0 = np.asarray(reference(0.0)[0], dtype=float)
+    yr0 = _ref_sample(reference, 0.0, arm.n)[0]
     x0 = np.zeros(2 * arm.N)
     x0[: arm.n] = yr0
     return x0
@@ -150,7 +171,7 @@ def simulate(
     meta = {
         "flexarm_version": __version__,
         "controller": repr(controller),
-        "controller_name": getattr(controller, "name", type(controller).__name__),
+        "controller_name": _name(controller),
         "sample_period": Ts,
         "dt": h,
         "integrator": integrator if integrator != "solve_ivp" else f"solve_ivp(DOP853, rtol={rtol}, atol={atol})",
@@ -170,7 +191,8 @@ def simulate(
         X, U, YR, YRD, FD, TRUE, DIAG, status, comp, k_last, t_fail, x_fail = out
         m = k_last + 1
         diags = _diag_columns(DIAG[:m], n)
-        diags["true_unknown"] = TRUE[:m]
+        if controller.data.kind == 0:  # backstepping laws: the lumped unknown they estimate
+            diags["true_unknown"] = TRUE[:m]
         u_ex = DIAG[:m, :n]
         u_in = DIAG[:m, n : 2 * n]
         res = _assemble(
@@ -255,22 +277,22 @@ def _python_loop(arm, controller, reference, dd, x0, K, Ts, h, nsub, integrator,
     diag_rows: dict[str, list] = {}
     x = x0.copy()
     q, qd = x[:N], x[N:]
-    state = controller.init_state(0.0, q.copy(), qd.copy(), reference(0.0))
+    state = controller.init_state(0.0, q.copy(), qd.copy(), _ref_sample(reference, 0.0, n))
     status, comp, t_fail, x_fail = _loop.OK, -1, float("nan"), x0.copy()
     it = range(K + 1)
     if progress:
         from tqdm.auto import tqdm
 
-        it = tqdm(it, desc=getattr(controller, "name", "simulate"), unit="sample", leave=False)
-    name = getattr(controller, "name", type(controller).__name__)
+        it = tqdm(it, desc=_name(controller), unit="sample", leave=False)
+    name = _name(controller)
     for k in it:
         t = k * Ts
         q, qd = x[:N].copy(), x[N:].copy()
-        ref = reference(t)
-        yr, ydr = np.asarray(ref[0], float), np.asarray(ref[1], float)
+        ref = _ref_sample(reference, t, n)
+        yr, ydr = ref[0], ref[1]
         try:
             u, new_state, diag = controller.update(t, state, q, qd, ref)
-        except SimulationError:
+        except SingularInputGainError:
             status, t_fail, x_fail = _loop.ST_SINGULAR_B, t, x.copy()
             rows_x.append(x.copy()); rows_yr.append(yr); rows_yrd.append(ydr)  # noqa: E702
             rows_fd.append(dist_eval(dd, t))
@@ -285,7 +307,7 @@ def _python_loop(arm, controller, reference, dd, x0, K, Ts, h, nsub, integrator,
         u_in = np.asarray(diag.pop("u_in", np.zeros(n)), dtype=float)
         B = diag.pop("B", None)
         fd = dist_eval(dd, t)
-        if builtin and controller.compensation != "none" or (builtin and B is not None and controller.data.kind == 0):
+        if builtin and controller.data.kind == 0 and B is not None:
             qdd, ok = kn.forward_dynamics(q, qd, u + fd, arm.data)
             diag["true_unknown"] = (qdd[:n] + C @ qdd[n:]) - np.asarray(B) @ u_ex if ok else np.zeros(n)
         for key, val in diag.items():
@@ -305,6 +327,8 @@ def _python_loop(arm, controller, reference, dd, x0, K, Ts, h, nsub, integrator,
             break
         x = xn
         state = new_state
+    if status == _loop.OK:
+        x_fail = x.copy()  # the last state of a run that did not fail
     m = len(rows_x)
     mu = len(rows_u)
     X = np.array(rows_x)
