@@ -215,3 +215,34 @@ def format_analysis(result: dict, cfg: dict) -> str:
         for note in la.notes:
             lines.append(f"    note: {note}")
     return "\n".join(lines) + "\n"
+
+
+def check_gains(arm: FlexibleArm, ctrl: BuiltinController, *, dt: float | None = None,
+                theta2_grid=None, margin: float = 0.0) -> float:
+    """Raise :class:`UnstableClosedLoopError` when the linearised sampled loop is unstable.
+
+    Returns the worst spectral radius over ``theta2_grid`` (default 7 points on [−π, π]).
+    ``dt`` is the RK4 step of the plant over one sample (default: Ts/ceil(Ts/1 ms)).
+    """
+    import math
+
+    from ..errors import UnstableClosedLoopError
+
+    Ts = ctrl.sample_period
+    nsub = max(1, math.ceil(Ts / 1e-3 - 1e-9)) if dt is None else round(Ts / dt)
+    grid = np.linspace(-np.pi, np.pi, 7) if theta2_grid is None else np.asarray(theta2_grid, float)
+    idx = active_states(arm, ctrl)
+    worst, at = 0.0, 0.0
+    for th2 in grid:
+        theta = np.zeros(arm.n)
+        if arm.n > 1:
+            theta[1] = th2
+        r = _rho(sampled_jacobian(arm, ctrl, theta, nsub), idx)
+        if not np.isfinite(r) or r > worst:
+            worst, at = (np.inf if not np.isfinite(r) else r), th2
+    if worst >= 1.0 - margin:
+        raise UnstableClosedLoopError(
+            f"{ctrl.name}: spectral radius {worst:.4g} >= {1.0 - margin:g} at Ts={Ts:g} s "
+            f"(θ2 = {at:.3g} rad); the linearised sampled closed loop is unstable"
+        )
+    return worst
