@@ -413,20 +413,39 @@ class FlexibleArm:
         return LinearModel(A, B, Cy, np.zeros((n, n)), q0, u0)
 
     def equilibrium(self, theta) -> np.ndarray:
-        """q = (θ, δ*) with the elastic rows balanced, ``K2 δ* + G_δ(θ, δ*) = 0``."""
-        from scipy.optimize import fsolve
+        """q = (θ, δ*) with the elastic rows balanced, ``K2 δ* + G_δ(θ, δ*) = 0``.
 
+        Newton's method with a central-difference Jacobian of the exact G (linear in δ for
+        the first-order model, so one step suffices there); converged to 1e-12 of the
+        gravity load, or :class:`ParameterError` if the arm cannot hold itself (buckling).
+        """
         theta = v.vector("FlexibleArm", "theta", theta, self.n, "rad")
-        n = self.n
-        if self.data.gravity == 0.0 or self.N == n:
-            return np.concatenate([theta, np.zeros(self.N - n)])
+        n, N = self.n, self.N
+        q = np.concatenate([theta, np.zeros(N - n)])
+        if self.data.gravity == 0.0 or N == n:
+            return q
+        K = self.data.K[n:]
 
-        def resid(dl):
-            q = np.concatenate([theta, dl])
-            return (self.data.K * q + kn.gravity_forces(q, self.data))[n:]
+        def resid(qq):
+            return K * qq[n:] + kn.gravity_forces(qq, self.data)[n:]
 
-        dl = fsolve(resid, np.zeros(self.N - n), xtol=1e-13)
-        return np.concatenate([theta, dl])
+        scale = max(1e-300, float(np.abs(kn.gravity_forces(q, self.data)).max()))
+        for _ in range(50):
+            r = resid(q)
+            if np.abs(r).max() <= 1e-12 * scale:
+                return q
+            J = np.zeros((N - n, N - n))
+            for k in range(N - n):
+                h = 1e-7 * max(1.0, abs(q[n + k]))
+                qp, qm = q.copy(), q.copy()
+                qp[n + k] += h
+                qm[n + k] -= h
+                J[:, k] = (resid(qp) - resid(qm)) / (2 * h)
+            q[n:] -= np.linalg.solve(J, r)
+        raise ParameterError(
+            f"FlexibleArm.equilibrium: no static equilibrium found at theta={theta.tolist()} "
+            f"(gravity {self.data.gravity} m/s² may exceed what the links can hold)"
+        )
 
     def natural_frequencies(self, theta=None, joints: str = "locked") -> np.ndarray:
         """Flexible-mode natural frequencies (Hz), ascending, at rest (undamped).

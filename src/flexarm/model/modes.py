@@ -52,11 +52,12 @@ def frequency_roots(n_roots: int, mu: float = 0.0, j: float = 0.0) -> np.ndarray
     roots: list[float] = []
     if n_roots <= 0:
         return np.zeros(0)
-    step = 0.01
+    # scan with a step of 1 % of λ below λ = 1 (very heavy tip loads put modes close to 0)
+    # and 0.01 above (roots are then at least ~π/2 apart), refine each bracket by brentq
     lo = 1e-6
     f_lo = frequency_function(lo, mu, j)
     while len(roots) < n_roots:
-        hi = lo + step
+        hi = lo + min(0.01, 0.01 * lo) if lo < 1.0 else lo + 0.01
         f_hi = frequency_function(hi, mu, j)
         if f_lo == 0.0:
             roots.append(lo)
@@ -203,6 +204,16 @@ def link_modes(
     length: float, rho: float, EI: float, tip_mass: float, tip_inertia: float, n_modes: int
 ) -> LinkModes:
     """Normalised clamped-mass modes of one link (see module docstring)."""
+    from .. import _validation as v
+    from .params import MAX_MODES
+
+    who = "link_modes"
+    length = v.positive(who, "length", length, "m")
+    rho = v.positive(who, "rho", rho, "kg/m")
+    EI = v.positive(who, "EI", EI, "N·m²")
+    tip_mass = v.nonnegative(who, "tip_mass", tip_mass, "kg")
+    tip_inertia = v.nonnegative(who, "tip_inertia", tip_inertia, "kg·m²")
+    n_modes = v.integer(who, "n_modes", n_modes, 0, MAX_MODES)
     mu = tip_mass / (rho * length)
     jj = tip_inertia / (rho * length**3)
     lam = frequency_roots(n_modes, mu, jj)
