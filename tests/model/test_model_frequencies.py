@@ -168,8 +168,9 @@ def test_frequency_roots_limits():
 
 def test_frequency_roots_finds_closely_spaced_tip_modes():
     """Very heavy tip loads (μ = j = 1e10) put two tip modes at λ ≈ 0.003 and 0.006, inside the
-    first 0.01-wide scan bracket of frequency_roots; they must not be skipped (today the first
-    root returned is the clamped-clamped 4.73).  Non-physical loads, but a silent wrong answer."""
+    first 0.01-wide scan bracket frequency_roots once used; they must not be skipped (the
+    first root returned was then the clamped-clamped 4.73).  Non-physical loads, but it was a
+    silent wrong answer."""
     ref = bt.scan_roots(1e10, 1e10, lam_max=5.0, step=1e-5)[:3]
     # with μj λ⁴ ~ 1e10 the determinant is evaluated with ~1e-8 relative cancellation, so
     # the roots are only that accurate (for physical loads they are exact to 1e-15)

@@ -105,11 +105,7 @@ def test_static_deflection_scales_as_inverse_EI(theta):
         for k in ei:
             p = general_params(2, 2, gravity=GRAVITY, flexural_rigidity=[k, k * 2.3 / 3.1])
             arm = flexarm.FlexibleArm(p, inertia=inertia)
-            with warnings.catch_warnings():
-                # fsolve's spurious "not making good progress" is tested separately below
-                warnings.simplefilter("ignore", RuntimeWarning)
-                q = arm.equilibrium(theta)
-            rows.append(k * q[2:])
+            rows.append(k * arm.equilibrium(theta)[2:])
         scaled[inertia] = np.array(rows)
     fo, full = scaled["first_order"], scaled["full"]
     np.testing.assert_allclose(fo, np.broadcast_to(fo[0], fo.shape), rtol=tol.LINALG)
@@ -123,7 +119,9 @@ def test_static_deflection_scales_as_inverse_EI(theta):
 @pytest.mark.parametrize("theta", [(0.0, 0.0), (0.4, -1.1)])
 def test_equilibrium_converges_without_warnings(theta, ei, inertia):
     """equilibrium() solves K2 δ + G_δ(θ, δ) = 0 (linear in δ for the first-order model); it
-    must return the root without a RuntimeWarning (filterwarnings = error in this project)."""
+    must return the root without a RuntimeWarning (filterwarnings = error in this project).
+    Regression: scipy's fsolve with xtol = 1e-13 warned "not making good progress" at
+    θ = (0, 0), EI = 31 N·m², first order, after converging to round-off."""
     p = general_params(2, 2, gravity=GRAVITY, flexural_rigidity=[ei, ei * 2.3 / 3.1])
     arm = flexarm.FlexibleArm(p, inertia=inertia)
     with warnings.catch_warnings(record=True) as caught:

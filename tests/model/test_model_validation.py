@@ -117,9 +117,9 @@ LINK_MODES_BAD = [
     ids=["{}={}".format(*next(iter(c[0].items()))) for c in LINK_MODES_BAD],
 )
 def test_link_modes_validates_its_arguments(over, error, pattern):
-    """link_modes() is public (flexarm.model.__all__) and takes the tip load directly; today a
-    tip mass of −0.1 kg silently gives ω_1 = 61 rad/s, a NaN one a RuntimeError after a
-    20000-step scan, length −0.7 m a result, n_modes = −1 an empty set of modes."""
+    """link_modes() is public (flexarm.model.__all__) and takes the tip load directly.
+    Regression: without validation a tip mass of −0.1 kg silently gave ω_1 = 61 rad/s, a NaN
+    one a RuntimeError after a 20000-step scan, length −0.7 m a result, n_modes = −1 no modes."""
     args = {
         **dict(length=0.7, rho=0.42, EI=3.1, tip_mass=0.083, tip_inertia=0.0021, n_modes=2),
         **over,
