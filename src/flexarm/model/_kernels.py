@@ -52,6 +52,9 @@ class ArmData(NamedTuple):
     fast: bool  # use the trigonometric-polynomial form of the first-order M (below)
     ang: np.ndarray  # (n_ang, n) angle sums θ_i + ... + θ_j (2 <= i <= j <= n) as rows
     coef: np.ndarray  # (nb (N−n+1), N²): M = Σ_bk f_b(θ) δ̃_k C_bk, rows b-major
+    nz_ij: np.ndarray  # non-zeros of coef: flat index i*N + j (int64) ...
+    nz_v: np.ndarray  # ... value ...
+    nz_blk: np.ndarray  # ... and start of each coef row in them (length rows + 1)
 
 
 @njit(cache=True, nogil=True)
@@ -202,15 +205,19 @@ def _bias_fast(q, qd, n, ang, C):
 
 
 @njit(cache=True, nogil=True)
-def _mass_bias_fast(q, qd, n, ang, C):
-    """M and S together in one pass over the coefficients (the simulator's hot path)."""
+def _mass_bias_fast(q, qd, n, ang, C, nz_ij, nz_v, nz_blk):
+    """M and S together in one pass over the non-zero coefficients (the simulator's hot path).
+
+    Same algebra as :func:`_mass_fast` and :func:`_bias_fast`; about a quarter of the
+    coefficients of an arm are non-zero, so the sparse pass is several times cheaper.
+    """
     N = q.shape[0]
     f, nb, nk = _weights(q, n, ang, C)
     na = ang.shape[0]
-    NN = N * N
     M = np.zeros((N, N))
-    Mf = M.reshape(NN)
+    Mf = M.reshape(N * N)
     out = np.zeros(2 * N + nb)  # [Ṁq̇ | ∇(q̇ᵀMq̇) | Σ_k δ̃_k w_bk]
+    E = np.empty(N)
     for b in range(nb):
         srate = 0.0
         if b > 0:
@@ -218,25 +225,30 @@ def _mass_bias_fast(q, qd, n, ang, C):
             for m in range(n):
                 srate += ang[a, m] * qd[m]
         for k in range(nk):
-            dk = 1.0 if k == 0 else q[n + k - 1]
-            ddk = 0.0 if k == 0 else qd[n + k - 1]
-            wm = f[b] * dk
             r = b * nk + k
-            if b == 0 and k == 0:
-                for ij in range(NN):
-                    Mf[ij] += C[r, ij]
+            p0, p1 = nz_blk[r], nz_blk[r + 1]
+            if p0 == p1:
                 continue
+            dk = 1.0 if k == 0 else q[n + k - 1]
+            wm = f[b] * dk
+            if b == 0 and k == 0:
+                for p in range(p0, p1):
+                    Mf[nz_ij[p]] += nz_v[p]
+                continue
+            ddk = 0.0 if k == 0 else qd[n + k - 1]
             tot = f[nb + b] * srate * dk + f[b] * ddk
+            for i in range(N):
+                E[i] = 0.0
+            for p in range(p0, p1):
+                ij = nz_ij[p]
+                c = nz_v[p]
+                Mf[ij] += wm * c
+                i = ij // N
+                E[i] += c * qd[ij - i * N]
             w = 0.0
             for i in range(N):
-                acc = 0.0
-                base = i * N
-                for j in range(N):
-                    c = C[r, base + j]
-                    Mf[base + j] += wm * c
-                    acc += c * qd[j]
-                w += qd[i] * acc
-                out[i] += tot * acc
+                w += qd[i] * E[i]
+                out[i] += tot * E[i]
             out[2 * N + b] += dk * w
             if k > 0:
                 out[N + n + k - 1] += f[b] * w
@@ -583,11 +595,25 @@ def generalized_rhs(q, qd, tau_joint, d):
 
 
 @njit(cache=True, nogil=True)
+def forward_dynamics_fast(q, qd, tau_joint, n, ang, coef, nz_ij, nz_v, nz_blk, K, D):
+    """:func:`forward_dynamics` of the fast first-order form without gravity, taking only
+    the arrays it needs (the simulator's innermost call)."""
+    N = q.shape[0]
+    M, S = _mass_bias_fast(q, qd, n, ang, coef, nz_ij, nz_v, nz_blk)
+    r = np.empty(N)
+    for k in range(N):
+        r[k] = -S[k] - D[k] * qd[k] - K[k] * q[k]
+    for k in range(n):
+        r[k] += tau_joint[k]
+    return cholesky_solve(M, r)
+
+
+@njit(cache=True, nogil=True)
 def forward_dynamics(q, qd, tau_joint, d):
     """q̈ from eq. (1) for joint torques ``tau_joint`` (= u + f_d); returns (q̈, ok)."""
     N, n = d.N, d.n
     if d.fast:
-        M, S = _mass_bias_fast(q, qd, n, d.ang, d.coef)
+        M, S = _mass_bias_fast(q, qd, n, d.ang, d.coef, d.nz_ij, d.nz_v, d.nz_blk)
     else:
         M = mass_matrix_generic(q, d)
         S = bias_forces_generic(q, qd, d)

@@ -192,6 +192,9 @@ class FlexibleArm:
             fast=False,
             ang=ang,
             coef=np.zeros((1, N * N)),
+            nz_ij=np.zeros(0, dtype=np.int64),
+            nz_v=np.zeros(0),
+            nz_blk=np.zeros(2, dtype=np.int64),
         )
         if data.first_order:
             data = self._fit_fast(data)
@@ -226,7 +229,12 @@ class FlexibleArm:
             Mk = np.array([kn.mass_matrix_generic(np.concatenate([th, dk]), data) for th in thetas]) - base
             coef[:, k + 1] = np.linalg.lstsq(Phi, Mk.reshape(P, -1), rcond=None)[0].reshape(nb, N, N)
         coef[np.abs(coef) < 1e-15 * np.abs(coef).max()] = 0.0
-        fast = data._replace(fast=True, coef=np.ascontiguousarray(coef.reshape(nb * (nd + 1), N * N)))
+        flat = np.ascontiguousarray(coef.reshape(nb * (nd + 1), N * N))
+        rows, cols = np.nonzero(flat)
+        blk = np.searchsorted(rows, np.arange(flat.shape[0] + 1)).astype(np.int64)
+        fast = data._replace(
+            fast=True, coef=flat, nz_ij=cols.astype(np.int64), nz_v=flat[rows, cols].copy(), nz_blk=blk
+        )
         for _ in range(5):
             q = np.concatenate([rng.uniform(-np.pi, np.pi, n), rng.uniform(-0.05, 0.05, nd)])
             ref = kn.mass_matrix_generic(q, data)

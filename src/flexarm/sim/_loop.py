@@ -24,7 +24,7 @@ ST_SINGULAR_B = 4
 ST_TORQUE = 5
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _rhs(ad, dd, x, t, u_hold, kdel, kdeld, cont):
     """ẋ = [q̇; q̈] with the held torque, the disturbance and (optionally) continuous u_in."""
     N = ad.N
@@ -41,7 +41,12 @@ def _rhs(ad, dd, x, t, u_hold, kdel, kdeld, cont):
             for j in range(N - n):
                 acc += kdel[i, j] * q[n + j] + kdeld[i, j] * qd[n + j]
             tau[i] += acc
-    qdd, ok = kn.forward_dynamics(q, qd, tau, ad)
+    if ad.fast and ad.gravity == 0.0:
+        qdd, ok = kn.forward_dynamics_fast(
+            q, qd, tau, n, ad.ang, ad.coef, ad.nz_ij, ad.nz_v, ad.nz_blk, ad.K, ad.D
+        )
+    else:
+        qdd, ok = kn.forward_dynamics(q, qd, tau, ad)
     out = np.empty(2 * N)
     out[:N] = qd
     out[N:] = qdd
