@@ -147,69 +147,27 @@ def _weights(q, n, ang, coef):
 
 
 @njit(cache=True, nogil=True)
-def _mass_fast(q, n, ang, C):
-    """M = Σ_b f_b(θ) (C_b0 + Σ_k δ_k C_bk): exact for the first-order model."""
+def _mass_fast(q, n, ang, C, nz_ij, nz_v, nz_blk):
+    """M = Σ_b f_b(θ) (C_b0 + Σ_k δ_k C_bk): exact for the first-order model (sparse pass)."""
     N = q.shape[0]
     f, nb, nk = _weights(q, n, ang, C)
-    NN = N * N
     M = np.zeros((N, N), dtype=q.dtype)
-    Mf = M.reshape(NN)
+    Mf = M.reshape(N * N)
     for b in range(nb):
         for k in range(nk):
+            r = b * nk + k
             w = f[b] if k == 0 else f[b] * q[n + k - 1]
-            r = b * nk + k
-            for ij in range(NN):
-                Mf[ij] += w * C[r, ij]
+            for p in range(nz_blk[r], nz_blk[r + 1]):
+                Mf[nz_ij[p]] += w * nz_v[p]
     return M
-
-
-@njit(cache=True, nogil=True)
-def _bias_fast(q, qd, n, ang, C):
-    """Christoffel terms ``Ṁq̇ − ½∇(q̇ᵀMq̇)`` of the trigonometric-polynomial M, analytically."""
-    N = q.shape[0]
-    f, nb, nk = _weights(q, n, ang, C)
-    na = ang.shape[0]
-    out = np.zeros(2 * N + nb)  # [Ṁq̇ | ∇(q̇ᵀMq̇) | Σ_k δ̃_k w_bk]
-    for b in range(nb):
-        srate = 0.0
-        if b > 0:
-            a = (b - 1) // 2
-            for m in range(n):
-                srate += ang[a, m] * qd[m]
-        for k in range(nk):
-            if b == 0 and k == 0:
-                continue  # the constant block has no derivative
-            dk = 1.0 if k == 0 else q[n + k - 1]
-            ddk = 0.0 if k == 0 else qd[n + k - 1]
-            tot = f[nb + b] * srate * dk + f[b] * ddk  # d/dt (f_b δ̃_k)
-            r = b * nk + k
-            w = 0.0
-            for i in range(N):
-                acc = 0.0
-                base = i * N
-                for j in range(N):
-                    acc += C[r, base + j] * qd[j]
-                w += qd[i] * acc
-                out[i] += tot * acc
-            out[2 * N + b] += dk * w
-            if k > 0:
-                out[N + n + k - 1] += f[b] * w
-    for a in range(na):
-        g = f[nb + 1 + 2 * a] * out[2 * N + 1 + 2 * a] + f[nb + 2 + 2 * a] * out[2 * N + 2 + 2 * a]
-        for m in range(n):
-            out[N + m] += ang[a, m] * g
-    S = np.empty(N)
-    for i in range(N):
-        S[i] = out[i] - 0.5 * out[N + i]
-    return S
 
 
 @njit(cache=True, nogil=True)
 def _mass_bias_fast(q, qd, n, ang, C, nz_ij, nz_v, nz_blk):
     """M and S together in one pass over the non-zero coefficients (the simulator's hot path).
 
-    Same algebra as :func:`_mass_fast` and :func:`_bias_fast`; about a quarter of the
-    coefficients of an arm are non-zero, so the sparse pass is several times cheaper.
+    S = Ṁq̇ − ½∇(q̇ᵀMq̇) with Ṁq̇ = Σ_bk d/dt(f_b δ̃_k) C_bk q̇ and ∇ from df_b/ds_b and δ̃_k;
+    about a quarter of the coefficients of an arm are non-zero.
     """
     N = q.shape[0]
     f, nb, nk = _weights(q, n, ang, C)
@@ -286,7 +244,7 @@ def joint_block(q, d):
 def mass_matrix(q, d):
     """M(q), shape (N, N), symmetric (eq. 1)."""
     if d.fast:
-        return _mass_fast(q, d.n, d.ang, d.coef)
+        return _mass_fast(q, d.n, d.ang, d.coef, d.nz_ij, d.nz_v, d.nz_blk)
     return mass_matrix_generic(q, d)
 
 
@@ -453,7 +411,7 @@ def two_kinetic(q, w, d):
 def bias_forces(q, qd, d):
     """S(q, q̇) of eq. (1): Christoffel terms ``Ṁq̇ - ½ ∂(q̇ᵀMq̇)/∂q`` of the same M."""
     if d.fast:
-        return _bias_fast(q, qd, d.n, d.ang, d.coef)
+        return _mass_bias_fast(q, qd, d.n, d.ang, d.coef, d.nz_ij, d.nz_v, d.nz_blk)[1]
     return bias_forces_generic(q, qd, d)
 
 
@@ -634,7 +592,7 @@ def forward_dynamics(q, qd, tau_joint, d):
 def kinetic_energy(q, qd, d):
     """T = ½ q̇ᵀ M q̇ (J)."""
     if d.fast:
-        p = _mass_fast(q.astype(np.float64), d.n, d.ang, d.coef) @ qd.astype(np.float64)
+        p = mass_matrix(q.astype(np.float64), d) @ qd.astype(np.float64)
     else:
         p = momentum(q.astype(np.float64), qd.astype(np.float64), d)
     t = 0.0
