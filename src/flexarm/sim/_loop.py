@@ -185,7 +185,7 @@ def run_builtin(ad, cd, rd, dd, x0, K, nsub, max_state):
             status = st
             comp = c
             k_last = k
-            t_fail = t + (steps + 1) * h
+            t_fail = (k * nsub + steps + 1) * (Ts / nsub)  # from integers, like t_k
             x_fail = x_ok
             break
         x = xn

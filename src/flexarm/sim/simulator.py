@@ -319,7 +319,7 @@ def _python_loop(arm, controller, reference, dd, x0, K, Ts, h, nsub, integrator,
         u_hold = u_ex if cont else u
         if integrator == "rk4":
             xn, st, c, steps, x_ok = _loop.advance(arm.data, dd, x, t, h, nsub, u_hold, kdel, kdeld, cont, max_state)
-            tf = t + (steps + 1) * h
+            tf = (k * nsub + steps + 1) * (Ts / nsub)  # from integers, like t_k
         else:
             xn, st, c, tf, x_ok = _ivp_interval(arm, dd, x, t, Ts, u_hold, kdel, kdeld, cont, rtol, atol, max_state)
         if st != _loop.OK:
