@@ -40,13 +40,23 @@ import time
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description="feasible-case2 closed loop: flexarm vs numpy/scipy")
     ap.add_argument("--quick", action="store_true", help="1-s horizon for both (default 10 s)")
-    ap.add_argument("--repeats", type=int, default=3,
-                    help="warm flexarm runs before, and again after, the baseline "
-                         "(>= 3; median of all)")
-    ap.add_argument("--method", choices=("RK45", "DOP853"), default="RK45",
-                    help="solve_ivp method of the baseline (default RK45, default tolerances)")
-    ap.add_argument("--cold-cache", action="store_true",
-                    help="use an empty numba cache directory (first call = full compile)")
+    ap.add_argument(
+        "--repeats",
+        type=int,
+        default=3,
+        help="warm flexarm runs before, and again after, the baseline (>= 3; median of all)",
+    )
+    ap.add_argument(
+        "--method",
+        choices=("RK45", "DOP853"),
+        default="RK45",
+        help="solve_ivp method of the baseline (default RK45, default tolerances)",
+    )
+    ap.add_argument(
+        "--cold-cache",
+        action="store_true",
+        help="use an empty numba cache directory (first call = full compile)",
+    )
     args = ap.parse_args(argv)
     if args.cold_cache:
         cache_dir = tempfile.mkdtemp(prefix="flexarm-bench-numba-")
@@ -101,24 +111,38 @@ def main(argv=None) -> int:
     dy = np.abs(Y - res.y).max(axis=0)
     ratio = t_np / t_fx
     K = round(t_final / ref.TS)
-    print(f"feasible-case2, T = {t_final:g} s, Ts = 1 ms ({K} samples), "
-          f"numba cache: {'cold (fresh dir)' if args.cold_cache else 'default'}")
+    print(
+        f"feasible-case2, T = {t_final:g} s, Ts = 1 ms ({K} samples), "
+        f"numba cache: {'cold (fresh dir)' if args.cold_cache else 'default'}"
+    )
     print(f"  {'':52}{'wall (s)':>10}{'CPU (s)':>10}")
     rows = [
         ("flexarm: FlexibleArm + controller construction", t_setup, c_setup, ""),
         ("flexarm: simulate, first call (JIT or cache load)", t_first, c_first, ""),
-        (f"flexarm: simulate, warm (median of {len(warm)})", t_fx, c_fx,
-         f"   wall: [{', '.join(f'{w:.3f}' for w in warm)}]"),
-        (f"numpy + solve_ivp({args.method}) per sample ({len(base)} run"
-         f"{'s' if len(base) > 1 else ''})", t_np, c_np,
-         f"   {nfev} RHS evals, {nfev / K:.1f}/sample"),
+        (
+            f"flexarm: simulate, warm (median of {len(warm)})",
+            t_fx,
+            c_fx,
+            f"   wall: [{', '.join(f'{w:.3f}' for w in warm)}]",
+        ),
+        (
+            f"numpy + solve_ivp({args.method}) per sample ({len(base)} run"
+            f"{'s' if len(base) > 1 else ''})",
+            t_np,
+            c_np,
+            f"   {nfev} RHS evals, {nfev / K:.1f}/sample",
+        ),
     ]
     for label, w, c, extra in rows:
         print(f"  {label:<52}{w:10.3f}{c:10.3f}{extra}")
-    print(f"  speed ratio baseline / flexarm (warm): wall {ratio:.1f}x, CPU {c_np / c_fx:.1f}x  -> "
-          f"100x target {'REACHED' if ratio >= 100 else 'NOT reached'} (wall)")
-    print(f"  (wall ratio over the individual warm runs: {t_np / max(warm):.1f}x .. "
-          f"{t_np / min(warm):.1f}x)")
+    print(
+        f"  speed ratio baseline / flexarm (warm): wall {ratio:.1f}x, CPU {c_np / c_fx:.1f}x  -> "
+        f"100x target {'REACHED' if ratio >= 100 else 'NOT reached'} (wall)"
+    )
+    print(
+        f"  (wall ratio over the individual warm runs: {t_np / max(warm):.1f}x .. "
+        f"{t_np / min(warm):.1f}x)"
+    )
     print(f"  max |y_baseline - y_flexarm| = [{dy[0]:.2e}, {dy[1]:.2e}] rad")
     return 0
 

@@ -121,6 +121,7 @@ def bench_arm(label, arm, repeats):
             for it in range(reps):
                 i = it % N_STATES
                 fn(Q[i], QD[i], TAU[i])
+
         return block
 
     variants = {
@@ -154,11 +155,15 @@ def bench_arm(label, arm, repeats):
             repeats,
         )
         rows.append((name, t["nb"], t["api"], t["np"]))
-    print(f"  {'wall':4}{'numba loop':>12}{'flexarm API':>13}{'numpy':>11}"
-          f"{'numpy/numba':>13}{'numpy/API':>11}   CPU-time ratios numpy/numba, numpy/API")
+    print(
+        f"  {'wall':4}{'numba loop':>12}{'flexarm API':>13}{'numpy':>11}"
+        f"{'numpy/numba':>13}{'numpy/API':>11}   CPU-time ratios numpy/numba, numpy/API"
+    )
     for name, (nb, nb_c), (api, api_c), (npy, np_c) in rows:
-        print(f"  {name:<4}{nb:10.2f}µs{api:11.2f}µs{npy:9.1f}µs"
-              f"{npy / nb:12.0f}x{npy / api:10.1f}x   {np_c / nb_c:8.0f}x, {np_c / api_c:.1f}x")
+        print(
+            f"  {name:<4}{nb:10.2f}µs{api:11.2f}µs{npy:9.1f}µs"
+            f"{npy / nb:12.0f}x{npy / api:10.1f}x   {np_c / nb_c:8.0f}x, {np_c / api_c:.1f}x"
+        )
     return rows
 
 

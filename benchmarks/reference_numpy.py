@@ -302,8 +302,14 @@ def flexarm_setup():
 
     arm = flexarm.FlexibleArm(flexarm.paper_arm(n_modes=2, damping_ratio=ZETA))
     ctrl = observer_control(
-        arm, sample_period=TS, alpha=list(ALPHA), k1=[2, 2], k2=[2, 2], k_d2=[5, 5],
-        internal=InternalGains.printed(), input_gain="rigid",
+        arm,
+        sample_period=TS,
+        alpha=list(ALPHA),
+        k1=[2, 2],
+        k2=[2, 2],
+        k_d2=[5, 5],
+        internal=InternalGains.printed(),
+        input_gain="rigid",
     )
     ref = SinusoidalReference.paper(2, amplitude=AMPLITUDE)
     dist = SinusoidalDisturbance.paper()
@@ -322,8 +328,16 @@ def arm_3x3():
     import flexarm
 
     p = flexarm.ArmParams.uniform(
-        3, length=0.5, mass=0.5, flexural_rigidity=10.0, hub_mass=[0.0, 1.0, 1.0],
-        hub_inertia=0.1, n_modes=3, damping_ratio=0.02, payload_mass=0.1, payload_inertia=0.0005,
+        3,
+        length=0.5,
+        mass=0.5,
+        flexural_rigidity=10.0,
+        hub_mass=[0.0, 1.0, 1.0],
+        hub_inertia=0.1,
+        n_modes=3,
+        damping_ratio=0.02,
+        payload_mass=0.1,
+        payload_inertia=0.0005,
     )
     return flexarm.FlexibleArm(p)
 
@@ -369,9 +383,13 @@ def verify_model(arm, count=50, seed=0, tol=1e-10, verbose=True):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="1-s horizon instead of 10 s")
-    ap.add_argument("--method", choices=[*sorted(METHODS), "both"], default="RK45",
-                    help="solve_ivp method of the baseline (default RK45 with scipy's default "
-                         "tolerances; 'both' also runs DOP853 and compares the two)")
+    ap.add_argument(
+        "--method",
+        choices=[*sorted(METHODS), "both"],
+        default="RK45",
+        help="solve_ivp method of the baseline (default RK45 with scipy's default "
+        "tolerances; 'both' also runs DOP853 and compares the two)",
+    )
     args = ap.parse_args(argv)
     t_final = 1.0 if args.quick else T_FINAL
     methods = sorted(METHODS, reverse=True) if args.method == "both" else [args.method]
@@ -416,28 +434,34 @@ def main(argv=None) -> int:
     for m, (t_np, _, _, nfev) in runs.items():
         opts = ", ".join(f"{k}={v}" for k, v in METHODS[m].items() if k != "method")
         opts = opts or "default tol."
-        print(f"  {'numpy + solve_ivp ' + m + ' (' + opts + ')':<46} {t_np:14.3f}"
-              f"   ({nfev} RHS evals, {nfev / K:.1f}/sample)")
+        print(
+            f"  {'numpy + solve_ivp ' + m + ' (' + opts + ')':<46} {t_np:14.3f}"
+            f"   ({nfev} RHS evals, {nfev / K:.1f}/sample)"
+        )
     for m, (t_np, Y, U, _) in runs.items():
         dy = np.abs(Y - res.y).max(axis=0)
         du = np.abs(U - res.u).max(axis=0)
-        print(f"  {m}: speed ratio baseline / flexarm warm = {t_np / t_fx:.1f}x; "
-              f"max |y_numpy - y_flexarm| = [{dy[0]:.3e}, {dy[1]:.3e}] rad, "
-              f"max |u diff| = [{du[0]:.3e}, {du[1]:.3e}] N m")
+        print(
+            f"  {m}: speed ratio baseline / flexarm warm = {t_np / t_fx:.1f}x; "
+            f"max |y_numpy - y_flexarm| = [{dy[0]:.3e}, {dy[1]:.3e}] rad, "
+            f"max |u diff| = [{du[0]:.3e}, {du[1]:.3e}] N m"
+        )
     # the remaining difference is flexarm's RK4 truncation error at 1 ms: with RK4 at
     # Ts/4 (error / 256) flexarm moves onto the adaptive solution
     res4 = run_flexarm(arm, ctrl, ref, dist, t_final, dt=TS / 4)
     for m, (_, Y, _, _) in runs.items():
         d4 = np.abs(Y - res4.y).max(axis=0)
-        print(f"  {m}: max |y_numpy - y_flexarm(RK4 at dt = Ts/4)| = "
-              f"[{d4[0]:.3e}, {d4[1]:.3e}] rad")
+        print(
+            f"  {m}: max |y_numpy - y_flexarm(RK4 at dt = Ts/4)| = [{d4[0]:.3e}, {d4[1]:.3e}] rad"
+        )
     if len(runs) == 2:
         (_, Ya, _, _), (_, Yb, _, _) = runs.values()
         d = np.abs(Ya - Yb).max(axis=0)
         print(f"  RK45 versus DOP853: max |y diff| = [{d[0]:.3e}, {d[1]:.3e}] rad")
     err = np.abs(res.y - res.y_ref)
-    print(f"  tracking (flexarm): max |y - y_r| = "
-          f"[{err[:, 0].max():.4f}, {err[:, 1].max():.4f}] rad")
+    print(
+        f"  tracking (flexarm): max |y - y_r| = [{err[:, 0].max():.4f}, {err[:, 1].max():.4f}] rad"
+    )
     return 0
 
 

@@ -28,6 +28,7 @@ def simulate(*args, **kw):
 
     return _sim(*args, **kw)
 
+
 __all__ = [
     "ArmParams",
     "FlexibleArm",

@@ -20,9 +20,13 @@ def _where(owner: str, name: str) -> str:
 def real(owner: str, name: str, value, unit: str = "") -> float:
     """Return ``value`` as a float; reject bools, strings and other non-reals with TypeError."""
     if isinstance(value, bool) or isinstance(value, np.bool_):
-        raise TypeError(f"{_where(owner, name)}: expected a real number ({unit}), got bool {value!r}")
+        raise TypeError(
+            f"{_where(owner, name)}: expected a real number ({unit}), got bool {value!r}"
+        )
     if isinstance(value, str):
-        raise TypeError(f"{_where(owner, name)}: expected a real number ({unit}), got str {value!r}")
+        raise TypeError(
+            f"{_where(owner, name)}: expected a real number ({unit}), got str {value!r}"
+        )
     if not isinstance(value, numbers.Real):
         if isinstance(value, np.ndarray) and value.shape == () and value.dtype.kind in "fiu":
             return float(value)
@@ -35,7 +39,9 @@ def real(owner: str, name: str, value, unit: str = "") -> float:
 def positive(owner: str, name: str, value, unit: str) -> float:
     v = real(owner, name, value, unit)
     if not (math.isfinite(v) and v > 0.0):
-        raise ParameterError(f"{_where(owner, name)} must be positive and finite ({unit}), got {v!r}")
+        raise ParameterError(
+            f"{_where(owner, name)} must be positive and finite ({unit}), got {v!r}"
+        )
     return v
 
 
@@ -72,15 +78,15 @@ def choice(owner: str, name: str, value, valid: Sequence[str]) -> str:
     if not isinstance(value, str):
         raise TypeError(f"{_where(owner, name)} must be a string, one of {', '.join(valid)}")
     if value not in valid:
-        raise ParameterError(
-            f"unknown {_where(owner, name)} {value!r}; valid: {', '.join(valid)}"
-        )
+        raise ParameterError(f"unknown {_where(owner, name)} {value!r}; valid: {', '.join(valid)}")
     return value
 
 
 def _reject_bools(owner: str, name: str, value, unit: str) -> None:
     """Booleans are not numbers (Python's True is an int): reject them inside arrays too."""
-    if isinstance(value, bool | np.bool_) or (isinstance(value, np.ndarray) and value.dtype.kind == "b"):
+    if isinstance(value, bool | np.bool_) or (
+        isinstance(value, np.ndarray) and value.dtype.kind == "b"
+    ):
         raise TypeError(f"{_where(owner, name)}: expected numbers ({unit}), got booleans")
     if isinstance(value, list | tuple):
         for item in value:
@@ -116,7 +122,9 @@ def matrix(owner: str, name: str, value, shape: tuple[int, int], unit: str = "")
     except (TypeError, ValueError) as exc:
         raise TypeError(f"{_where(owner, name)}: expected a matrix of numbers ({unit})") from exc
     if arr.shape != shape:
-        raise DimensionError(f"{_where(owner, name)} must have shape {shape}, got shape {arr.shape}")
+        raise DimensionError(
+            f"{_where(owner, name)} must have shape {shape}, got shape {arr.shape}"
+        )
     if not np.all(np.isfinite(arr)):
         raise ParameterError(f"all entries of {_where(owner, name)} must be finite, got {arr}")
     return arr
@@ -125,7 +133,9 @@ def matrix(owner: str, name: str, value, shape: tuple[int, int], unit: str = "")
 def gain_matrix(owner: str, name: str, value, n: int, unit: str = "") -> np.ndarray:
     """A gain given as a scalar, a length-n diagonal or an n x n symmetric positive definite matrix."""
     if isinstance(value, str | bool):
-        raise TypeError(f"{_where(owner, name)}: expected a number, vector or matrix, got {value!r}")
+        raise TypeError(
+            f"{_where(owner, name)}: expected a number, vector or matrix, got {value!r}"
+        )
     _reject_bools(owner, name, value, unit)
     arr = np.array(value, dtype=float)
     if arr.ndim == 0:
@@ -141,7 +151,9 @@ def gain_matrix(owner: str, name: str, value, n: int, unit: str = "") -> np.ndar
     if not np.all(np.isfinite(arr)):
         raise ParameterError(f"all entries of {_where(owner, name)} must be finite, got {arr}")
     if not np.allclose(arr, arr.T, rtol=0, atol=1e-12 * max(1.0, np.abs(arr).max())):
-        raise ParameterError(f"{_where(owner, name)} must be symmetric positive definite, got {arr}")
+        raise ParameterError(
+            f"{_where(owner, name)} must be symmetric positive definite, got {arr}"
+        )
     lam = float(np.linalg.eigvalsh(arr).min())
     if lam <= 0.0:
         raise ParameterError(

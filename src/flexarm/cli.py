@@ -49,8 +49,14 @@ def _cmd_run(args) -> int:
     from .workflows import run_one
 
     out = Path(args.out)
-    res = run_one(args.scenario, out, _overrides(args.set), figures=not args.no_figures,
-                  analysis=not args.no_analysis, gif=args.gif)
+    res = run_one(
+        args.scenario,
+        out,
+        _overrides(args.set),
+        figures=not args.no_figures,
+        analysis=not args.no_analysis,
+        gif=args.gif,
+    )
     print(res["section"])
     print(f"results written under {out / res['cfg']['name']}")
     return 0
@@ -77,14 +83,21 @@ def _cmd_analyze(args) -> int:
         raise _UsageError(f"--points must be an integer >= 1, got {args.points}")
     cfg = load_scenario(args.scenario, _overrides(args.set))
     setup = build(cfg)
-    print(format_analysis(analyze_setup(setup, np.linspace(-np.pi, np.pi, args.points)), cfg), end="")
+    print(
+        format_analysis(analyze_setup(setup, np.linspace(-np.pi, np.pi, args.points)), cfg), end=""
+    )
     return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="flexarm", description="Flexible-link manipulator modelling, simulation and control.",
-                epilog=EPILOG)
-    p.add_argument("--version", action="version", version=f"flexarm {__import__('flexarm').__version__}")
+    p = _Parser(
+        prog="flexarm",
+        description="Flexible-link manipulator modelling, simulation and control.",
+        epilog=EPILOG,
+    )
+    p.add_argument(
+        "--version", action="version", version=f"flexarm {__import__('flexarm').__version__}"
+    )
     sub = p.add_subparsers(dest="command", parser_class=_Parser, metavar="COMMAND")
     sub.required = True
     s = sub.add_parser("list", help="list the built-in scenarios")
@@ -92,16 +105,25 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("run", help="run one scenario: results, metrics, figures", epilog=EPILOG)
     s.add_argument("scenario")
     s.add_argument("--out", default="results", help="output folder (default ./results)")
-    s.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario key, e.g. sim.t_final=2")
+    s.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="override a scenario key, e.g. sim.t_final=2",
+    )
     s.add_argument("--no-figures", action="store_true")
     s.add_argument("--no-analysis", action="store_true")
     s.add_argument("--gif", action="store_true", help="also write an animation of the first run")
     s.set_defaults(func=_cmd_run)
-    s = sub.add_parser("reproduce", help="run every built-in scenario; figures, metrics and report.md")
+    s = sub.add_parser(
+        "reproduce", help="run every built-in scenario; figures, metrics and report.md"
+    )
     s.add_argument("--out", default="results", help="output folder (default ./results)")
     s.add_argument("--no-progress", action="store_true")
     s.set_defaults(func=_cmd_reproduce)
-    s = sub.add_parser("analyze", help="linearised sampled-data analysis of a scenario", epilog=EPILOG)
+    s = sub.add_parser(
+        "analyze", help="linearised sampled-data analysis of a scenario", epilog=EPILOG
+    )
     s.add_argument("scenario")
     s.add_argument("--set", action="append", metavar="KEY=VALUE")
     s.add_argument("--points", type=int, default=13, help="θ2 grid points over [-π, π]")

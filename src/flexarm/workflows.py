@@ -23,8 +23,16 @@ from .experiments.scenario import builtin_names, dump_toml, load_scenario
 ANALYSIS_POINTS = 7  # θ2 grid points in reproduce (the CLI's analyze uses more)
 
 
-def run_one(name: str, out: Path, overrides: dict | None = None, *, figures: bool = True,
-            analysis: bool = True, analysis_points: int = ANALYSIS_POINTS, gif: bool = False) -> dict:
+def run_one(
+    name: str,
+    out: Path,
+    overrides: dict | None = None,
+    *,
+    figures: bool = True,
+    analysis: bool = True,
+    analysis_points: int = ANALYSIS_POINTS,
+    gif: bool = False,
+) -> dict:
     """Run a scenario; write results, metrics, scenario, analysis and figures under out/name."""
     cfg = load_scenario(name, overrides)
     setup = build(cfg)
@@ -37,7 +45,9 @@ def run_one(name: str, out: Path, overrides: dict | None = None, *, figures: boo
     write_text(folder / "scenario.toml", dump_toml(cfg))
     text = None
     if analysis:
-        text = format_analysis(analyze_setup(setup, np.linspace(-np.pi, np.pi, analysis_points)), cfg)
+        text = format_analysis(
+            analyze_setup(setup, np.linspace(-np.pi, np.pi, analysis_points)), cfg
+        )
         write_text(folder / "analysis.txt", text)
     fig_names: list[str] = []
     if figures:
@@ -50,7 +60,12 @@ def run_one(name: str, out: Path, overrides: dict | None = None, *, figures: boo
             from .plotting import animate_arm
 
             run = next(iter(results))
-            animate_arm(setup.arm, results[run], folder / "figures" / f"arm_{run}.gif", title=f"{cfg['name']}: {run}")
+            animate_arm(
+                setup.arm,
+                results[run],
+                folder / "figures" / f"arm_{run}.gif",
+                title=f"{cfg['name']}: {run}",
+            )
             fig_names_gif = f"arm_{run}.gif"
         else:
             fig_names_gif = None
@@ -60,9 +75,19 @@ def run_one(name: str, out: Path, overrides: dict | None = None, *, figures: boo
     if fig_names_gif:
         section += f"\nAnimation: [{fig_names_gif}]({cfg['name']}/figures/{fig_names_gif})\n"
     metrics = {run: run_metrics(r) for run, r in results.items()}
-    write_text(folder / "metrics.json", json.dumps(
-        {"scenario": cfg["name"], "flexarm_version": __version__, "simulation_wall_s": t_sim,
-         "verdict": summary["verdict"], "runs": metrics}, indent=2))
+    write_text(
+        folder / "metrics.json",
+        json.dumps(
+            {
+                "scenario": cfg["name"],
+                "flexarm_version": __version__,
+                "simulation_wall_s": t_sim,
+                "verdict": summary["verdict"],
+                "runs": metrics,
+            },
+            indent=2,
+        ),
+    )
     return {"cfg": cfg, "results": results, "section": section, "summary": summary, "t_sim": t_sim}
 
 
@@ -104,9 +129,11 @@ def findings_text(outcomes: dict) -> str:
             lines.append(
                 "- **The paper's printed configuration does not close on this plant.** "
                 + ("All" if len(div) == 2 * len(lit) else "These")
-                + " literal runs diverge: " + "; ".join(div) + ". `analysis.txt` of each literal scenario "
+                + " literal runs diverge: "
+                + "; ".join(div)
+                + ". `analysis.txt` of each literal scenario "
                 "gives the reason in numbers: the sampled loop's spectral radius exceeds 1 for the design, and "
-                "also with A of eq. (7) known exactly (\"ideal\"): the printed u_in destabilises it even in "
+                'also with A of eq. (7) known exactly ("ideal"): the printed u_in destabilises it even in '
                 "continuous time (Re λ > 0), and without u_in the 10 ms sampling alone leaves rho > 1."
             )
         else:
@@ -119,8 +146,13 @@ def findings_text(outcomes: dict) -> str:
     return "\n".join(lines)
 
 
-def reproduce(out: Path, *, names: list[str] | None = None, progress: bool = True,
-              analysis_points: int = ANALYSIS_POINTS) -> dict:
+def reproduce(
+    out: Path,
+    *,
+    names: list[str] | None = None,
+    progress: bool = True,
+    analysis_points: int = ANALYSIS_POINTS,
+) -> dict:
     """Run every built-in scenario; write figures, metrics, report.md under ``out``."""
     names = names or builtin_names()
     out = Path(out)
@@ -141,13 +173,27 @@ def reproduce(out: Path, *, names: list[str] | None = None, progress: bool = Tru
     wall = time.perf_counter() - t0
     rows = ["| scenario | case | literal | verdict on the paper's claim |", "|---|---|---|---|"]
     for name, o in outcomes.items():
-        rows.append(f"| [{name}](#{name}) | {o['cfg']['case']} | {'yes' if o['cfg'].get('literal') else 'no'} | {o['summary']['verdict']} |")
-    report = REPORT_HEAD.format(version=__version__, summary="\n".join(rows), findings=findings_text(outcomes))
+        rows.append(
+            f"| [{name}](#{name}) | {o['cfg']['case']} | {'yes' if o['cfg'].get('literal') else 'no'} | {o['summary']['verdict']} |"
+        )
+    report = REPORT_HEAD.format(
+        version=__version__, summary="\n".join(rows), findings=findings_text(outcomes)
+    )
     report += "\n" + "\n".join(o["section"] for o in outcomes.values())
     report += f"\n---\nWall time of this `reproduce`: {wall:.1f} s.\n"
     write_text(out / "report.md", report)
-    write_text(out / "metrics.json", json.dumps(
-        {"flexarm_version": __version__, "wall_s": wall,
-         "scenarios": {n: {"verdict": o["summary"]["verdict"], "runs": o["summary"]["metrics"]} for n, o in outcomes.items()}},
-        indent=2))
+    write_text(
+        out / "metrics.json",
+        json.dumps(
+            {
+                "flexarm_version": __version__,
+                "wall_s": wall,
+                "scenarios": {
+                    n: {"verdict": o["summary"]["verdict"], "runs": o["summary"]["metrics"]}
+                    for n, o in outcomes.items()
+                },
+            },
+            indent=2,
+        ),
+    )
     return {"outcomes": outcomes, "wall_s": wall, "report": out / "report.md"}

@@ -29,5 +29,5 @@ def test_feasible_gains_pass_and_report_rho():
 def test_sampling_too_slow_for_the_feasible_gains():
     # the same law at Ts = 5 ms: the analysis of the tuned scenarios found rho > 1
     arm, ctrl = _observer("feasible-case2", **{"sim.sample_period": 0.005})
-    with pytest.raises(UnstableClosedLoopError, match="Ts=0.005 s"):
+    with pytest.raises(UnstableClosedLoopError, match=r"Ts=0\.005 s"):
         check_gains(arm, ctrl, theta2_grid=[0.0])

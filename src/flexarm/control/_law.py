@@ -195,7 +195,7 @@ def init_state(cd, q, qd):
     """x̂2(0) = ẏ(0), ω̂(0) = 0, Ẑ(0) = 0."""
     n = cd.n
     s = np.zeros(2 * n + cd.centers.shape[0] * n)
-    y, yd = outputs(cd.C, q, qd, n)
+    _y, yd = outputs(cd.C, q, qd, n)
     s[:n] = yd
     return s
 
@@ -246,7 +246,7 @@ def update(cd, ad, q, qd, yr, ydr, yddr, s):
             vv = vv - dhat
         if cd.use_model:
             r = kn.generalized_rhs(q, qd, np.zeros(n), ad)
-            qdd0, okm = kn.cholesky_solve(kn.mass_matrix(q, ad), r)
+            qdd0, _okm = kn.cholesky_solve(kn.mass_matrix(q, ad), r)
             est = qdd0[:n] + mv(cd.C, qdd0, n)
             vv = vv - est
         u_ex, oks = solve_small(B, vv)

@@ -51,8 +51,12 @@ class NNParams:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "beta", v.positive("NNParams", "beta", self.beta, "1/s"))
-        object.__setattr__(self, "gamma", v.positive("NNParams", "gamma", self.gamma, "1/s² per unit ϑ e"))
-        object.__setattr__(self, "gamma_z", v.nonnegative("NNParams", "gamma_z", self.gamma_z, "dimensionless"))
+        object.__setattr__(
+            self, "gamma", v.positive("NNParams", "gamma", self.gamma, "1/s² per unit ϑ e")
+        )
+        object.__setattr__(
+            self, "gamma_z", v.nonnegative("NNParams", "gamma_z", self.gamma_z, "dimensionless")
+        )
         object.__setattr__(self, "xi", v.nonnegative("NNParams", "xi", self.xi, "γξ in 1/s"))
         if not isinstance(self.network, RBFNetwork):
             raise TypeError("NNParams.network must be an RBFNetwork")
@@ -117,7 +121,9 @@ class BuiltinController(Controller):
         if self.compensation == "nn":
             self.nn = nn if nn is not None else NNParams(network=RBFNetwork(n=n))
             if self.nn.network.n != n:
-                raise ParameterError(f"{who}: the RBF network is for {self.nn.network.n} links, the arm has {n}")
+                raise ParameterError(
+                    f"{who}: the RBF network is for {self.nn.network.n} links, the arm has {n}"
+                )
         else:
             self.nn = None
         if self.compensation == "observer":
@@ -133,10 +139,18 @@ class BuiltinController(Controller):
         else:
             self.k_d2 = None
         if self.compensation == "model" and self.input_gain != "io":
-            raise ParameterError(f"{who}: compensation='model' (A known exactly) needs input_gain='io'")
-        self.name = name or {"nn": "composite" if (self.nn and self.nn.gamma_z > 0) else "error",
-                             "observer": "observer", "none": "backstepping",
-                             "model": "ideal"}[self.compensation]
+            raise ParameterError(
+                f"{who}: compensation='model' (A known exactly) needs input_gain='io'"
+            )
+        self.name = (
+            name
+            or {
+                "nn": "composite" if (self.nn and self.nn.gamma_z > 0) else "error",
+                "observer": "observer",
+                "none": "backstepping",
+                "model": "ideal",
+            }[self.compensation]
+        )
         self.data = self._build()
 
     def _build(self) -> _law.CtrlData:
@@ -189,8 +203,14 @@ class BuiltinController(Controller):
 
     def update(self, t, state, q, qdot, ref):
         yr, ydr, yddr = (np.asarray(r, dtype=float) for r in ref)
-        u, u_ex, u_in, s_new, diag, status = _law.update(
-            self.data, self.arm.data, np.asarray(q, float), np.asarray(qdot, float), yr, ydr, yddr,
+        u, _u_ex, _u_in, s_new, diag, status = _law.update(
+            self.data,
+            self.arm.data,
+            np.asarray(q, float),
+            np.asarray(qdot, float),
+            yr,
+            ydr,
+            yddr,
             np.asarray(state, float),
         )
         if status == 1:
@@ -205,10 +225,19 @@ class BuiltinController(Controller):
     def replace(self, **changes) -> BuiltinController:
         """A copy with some constructor arguments changed (validated again)."""
         kw = dict(
-            sample_period=self.sample_period, alpha=self.alpha, k1=self.k1, k2=self.k2,
-            compensation=self.compensation, nn=self.nn, k_d2=self.k_d2, internal=self.internal,
-            input_gain=self.input_gain, u_in=self.u_in, adaptation=self.adaptation,
-            torque_limit=self.torque_limit, name=self.name,
+            sample_period=self.sample_period,
+            alpha=self.alpha,
+            k1=self.k1,
+            k2=self.k2,
+            compensation=self.compensation,
+            nn=self.nn,
+            k_d2=self.k_d2,
+            internal=self.internal,
+            input_gain=self.input_gain,
+            u_in=self.u_in,
+            adaptation=self.adaptation,
+            torque_limit=self.torque_limit,
+            name=self.name,
         )
         kw.update(changes)
         arm = kw.pop("arm", self.arm)
@@ -235,22 +264,46 @@ def unpack_diag(diag: np.ndarray, n: int) -> dict[str, np.ndarray]:
 class JointPD(BuiltinController):
     """Baseline ``u = k_p(y_r − θ) + k_d(ẏ_r − θ̇)`` on the joint angles (+ optional u_in)."""
 
-    def __init__(self, arm: FlexibleArm, *, sample_period: float, kp, kd, internal=None,
-                 torque_limit: float = np.inf, name: str = "joint_pd", alpha=None, **_unused) -> None:
+    def __init__(
+        self,
+        arm: FlexibleArm,
+        *,
+        sample_period: float,
+        kp,
+        kd,
+        internal=None,
+        torque_limit: float = np.inf,
+        name: str = "joint_pd",
+        alpha=None,
+        **_unused,
+    ) -> None:
         if _unused:
             raise TypeError(f"JointPD: unexpected keyword argument(s) {sorted(_unused)}")
         n = arm.n
         self.kp = v.gain_matrix("JointPD", "kp", kp, n, "N·m/rad")
         self.kd = v.gain_matrix("JointPD", "kd", kd, n, "N·m·s/rad")
         super().__init__(
-            arm, sample_period=sample_period, alpha=np.zeros(n) if alpha is None else alpha, k1=1.0,
-            k2=1.0, internal=internal, torque_limit=torque_limit, name=name,
+            arm,
+            sample_period=sample_period,
+            alpha=np.zeros(n) if alpha is None else alpha,
+            k1=1.0,
+            k2=1.0,
+            internal=internal,
+            torque_limit=torque_limit,
+            name=name,
         )
         self.data = self.data._replace(kind=_law.KIND_JOINT_PD, kp=self.kp, kd=self.kd)
 
     def replace(self, **changes):
-        kw = dict(sample_period=self.sample_period, kp=self.kp, kd=self.kd, internal=self.internal,
-                  torque_limit=self.torque_limit, name=self.name, alpha=self.alpha)
+        kw = dict(
+            sample_period=self.sample_period,
+            kp=self.kp,
+            kd=self.kd,
+            internal=self.internal,
+            torque_limit=self.torque_limit,
+            name=self.name,
+            alpha=self.alpha,
+        )
         kw.update(changes)
         arm = kw.pop("arm", self.arm)
         return JointPD(arm, **kw)
@@ -272,7 +325,9 @@ def error_learning(arm, *, nn: NNParams | None = None, **kw) -> BuiltinControlle
 
 def observer_control(arm, *, k_d2, **kw) -> BuiltinController:
     """Backstepping with the disturbance observer (eqs. 39–42)."""
-    return BuiltinController(arm, compensation="observer", k_d2=k_d2, name=kw.pop("name", "observer"), **kw)
+    return BuiltinController(
+        arm, compensation="observer", k_d2=k_d2, name=kw.pop("name", "observer"), **kw
+    )
 
 
 def no_observer(arm, **kw) -> BuiltinController:

@@ -70,7 +70,9 @@ def internal_model(arm: FlexibleArm, theta=None):
     return A, B
 
 
-def place_internal_poles(arm: FlexibleArm, poles=None, damping_ratio: float = 0.5, theta=None) -> InternalGains:
+def place_internal_poles(
+    arm: FlexibleArm, poles=None, damping_ratio: float = 0.5, theta=None
+) -> InternalGains:
     """Real pole assignment on the linearised internal dynamics (eq. 11, u_ex = 0).
 
     ``poles``: 2(N−n) desired closed-loop poles (1/s).  By default every open-loop pair
@@ -90,7 +92,9 @@ def place_internal_poles(arm: FlexibleArm, poles=None, damping_ratio: float = 0.
         w = np.sort(np.abs(ol.imag[ol.imag > 0]))
         if w.size != nd:
             w = np.sort(np.sqrt(np.abs(np.linalg.eigvals(A[nd:, :nd]))))
-        poles = np.concatenate([w * (-z + 1j * np.sqrt(1 - z * z)), w * (-z - 1j * np.sqrt(1 - z * z))])
+        poles = np.concatenate(
+            [w * (-z + 1j * np.sqrt(1 - z * z)), w * (-z - 1j * np.sqrt(1 - z * z))]
+        )
     poles = np.asarray(poles, dtype=complex)
     if poles.shape != (2 * nd,):
         raise v.DimensionError(f"place_internal_poles: need {2 * nd} poles, got {poles.shape}")
@@ -103,6 +107,7 @@ def place_internal_poles(arm: FlexibleArm, poles=None, damping_ratio: float = 0.
     achieved = np.sort_complex(np.linalg.eigvals(A + B @ K))
     note = f"; place_poles: {caught[0].message}" if caught else ""
     return InternalGains(
-        K[:, :nd], K[:, nd:],
+        K[:, :nd],
+        K[:, nd:],
         f"pole placement on the linearised internal dynamics, achieved poles {np.round(achieved, 2).tolist()}{note}",
     )

@@ -68,18 +68,26 @@ class RBFNetwork:
         object.__setattr__(self, "scale", tuple(scale.tolist()))
         if isinstance(self.centers, str):
             if self.centers != "grid3":
-                raise ParameterError(f"unknown RBFNetwork.centers {self.centers!r}; valid: grid3 or an array")
+                raise ParameterError(
+                    f"unknown RBFNetwork.centers {self.centers!r}; valid: grid3 or an array"
+                )
             c = grid_centers(din)
         else:
             c = np.asarray(self.centers, dtype=float)
             if c.ndim != 2 or c.shape[0] < 1:
-                raise DimensionError(f"RBFNetwork.centers must be an array (P, {din}) with P >= 1, got {c.shape}")
+                raise DimensionError(
+                    f"RBFNetwork.centers must be an array (P, {din}) with P >= 1, got {c.shape}"
+                )
             if c.shape[1] != din:
-                raise DimensionError(f"RBFNetwork: centers have dimension {c.shape[1]}, input has {din}")
+                raise DimensionError(
+                    f"RBFNetwork: centers have dimension {c.shape[1]}, input has {din}"
+                )
             if not np.all(np.isfinite(c)):
                 raise ParameterError("RBFNetwork.centers must be finite")
         object.__setattr__(self, "centers", c)
-        object.__setattr__(self, "width", v.positive("RBFNetwork", "width", self.width, "scaled units"))
+        object.__setattr__(
+            self, "width", v.positive("RBFNetwork", "width", self.width, "scaled units")
+        )
 
     @property
     def size(self) -> int:
@@ -96,6 +104,7 @@ class RBFNetwork:
     def __eq__(self, other) -> bool:
         return (
             isinstance(other, RBFNetwork)
-            and (self.n, self.input, self.scale, self.width) == (other.n, other.input, other.scale, other.width)
+            and (self.n, self.input, self.scale, self.width)
+            == (other.n, other.input, other.scale, other.width)
             and np.array_equal(self.centers, other.centers)
         )

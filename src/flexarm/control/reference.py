@@ -62,7 +62,11 @@ class SinusoidalReference:
                 arr = np.full(n, float(arr[0]))
             return tuple(v.vector("SinusoidalReference", name, arr, n, "").tolist())
 
-        set_(self, "amplitude", tuple(v.vector("SinusoidalReference", "amplitude", amp, n, "rad").tolist()))
+        set_(
+            self,
+            "amplitude",
+            tuple(v.vector("SinusoidalReference", "amplitude", amp, n, "rad").tolist()),
+        )
         freq = per("frequency", self.frequency, 0.0)
         if any(f < 0 for f in freq):
             raise ParameterError(f"SinusoidalReference.frequency must be >= 0 (Hz), got {freq}")
@@ -81,7 +85,10 @@ class SinusoidalReference:
 
     def data(self) -> RefData:
         return RefData(
-            np.array(self.amplitude), np.array(self.frequency), np.array(self.phase), np.array(self.offset)
+            np.array(self.amplitude),
+            np.array(self.frequency),
+            np.array(self.phase),
+            np.array(self.offset),
         )
 
     def __call__(self, t: float):

@@ -105,8 +105,12 @@ def continuous_jacobian(arm: FlexibleArm, ctrl: BuiltinController, theta) -> np.
         zm = z0.copy()
         zp[k] += h
         zm[k] -= h
-        fp, ok1 = _loop.closed_loop_field(arm.data, ctrl.data, rd, dd, zp[:nx].copy(), zp[nx:].copy(), 0.0)
-        fm, ok2 = _loop.closed_loop_field(arm.data, ctrl.data, rd, dd, zm[:nx].copy(), zm[nx:].copy(), 0.0)
+        fp, ok1 = _loop.closed_loop_field(
+            arm.data, ctrl.data, rd, dd, zp[:nx].copy(), zp[nx:].copy(), 0.0
+        )
+        fm, ok2 = _loop.closed_loop_field(
+            arm.data, ctrl.data, rd, dd, zm[:nx].copy(), zm[nx:].copy(), 0.0
+        )
         if not (ok1 and ok2):
             return np.full((nx + ns, nx + ns), np.nan)
         J[:, k] = (fp - fm) / (2 * h)
@@ -170,7 +174,15 @@ def analyze_controller(
         )
     a = {k: np.array(v) for k, v in cols.items()}
     return LoopAnalysis(
-        name or ctrl.name, theta2_grid, a["rho"], a["rho_i"], a["rho_i0"], a["re"], a["re_i"], a["re_i0"], notes
+        name or ctrl.name,
+        theta2_grid,
+        a["rho"],
+        a["rho_i"],
+        a["rho_i0"],
+        a["re"],
+        a["re_i"],
+        a["re_i0"],
+        notes,
     )
 
 
@@ -180,8 +192,13 @@ def analyze_setup(setup, theta2_grid=None) -> dict:
     c0 = next(iter(setup.controllers.values()))
     dt = setup.cfg["sim"]["dt"]
     nsub = round(c0.sample_period / dt)
-    zd = [arm.zero_dynamics(c0.alpha, theta=np.array([0.0, th])[: arm.n]) for th in (0.0, np.pi / 2)]
-    loops = {name: analyze_controller(arm, ctrl, nsub, theta2_grid, name) for name, ctrl in setup.controllers.items()}
+    zd = [
+        arm.zero_dynamics(c0.alpha, theta=np.array([0.0, th])[: arm.n]) for th in (0.0, np.pi / 2)
+    ]
+    loops = {
+        name: analyze_controller(arm, ctrl, nsub, theta2_grid, name)
+        for name, ctrl in setup.controllers.items()
+    }
     return {"zero_dynamics": zd, "loops": loops}
 
 
@@ -199,7 +216,9 @@ def format_analysis(result: dict, cfg: dict) -> str:
     )
     for name, la in result["loops"].items():
         lines.append(f"  {name}:")
-        lines.append("     θ2 (rad)  rho design  rho ideal  rho ideal0   Re design   Re ideal  Re ideal0")
+        lines.append(
+            "     θ2 (rad)  rho design  rho ideal  rho ideal0   Re design   Re ideal  Re ideal0"
+        )
         for i, th in enumerate(la.theta2):
             lines.append(
                 f"    {th:+8.3f}  {la.rho[i]:10.4f} {la.rho_ideal[i]:10.4f} {la.rho_ideal_no_uin[i]:11.4f}"
@@ -217,8 +236,14 @@ def format_analysis(result: dict, cfg: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def check_gains(arm: FlexibleArm, ctrl: BuiltinController, *, dt: float | None = None,
-                theta2_grid=None, margin: float = 0.0) -> float:
+def check_gains(
+    arm: FlexibleArm,
+    ctrl: BuiltinController,
+    *,
+    dt: float | None = None,
+    theta2_grid=None,
+    margin: float = 0.0,
+) -> float:
     """Raise :class:`UnstableClosedLoopError` when the linearised sampled loop is unstable.
 
     Returns the worst spectral radius over ``theta2_grid`` (default 7 points on [−π, π]).

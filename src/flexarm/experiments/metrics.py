@@ -31,7 +31,9 @@ def run_metrics(res: SimulationResult, settle: float = 2.0) -> dict:
         "rms_e_late": _rms(e[late]).tolist() if late.any() else None,
         "max_e_late": np.abs(e[late]).max(axis=0).tolist() if late.any() else None,
         "max_u": np.abs(res.u).max(axis=0).tolist() if res.u.shape[0] else [None] * n,
-        "max_delta": float(np.abs(res.q[:, n:]).max()) if res.q.shape[1] > n and res.q.shape[0] else 0.0,
+        "max_delta": float(np.abs(res.q[:, n:]).max())
+        if res.q.shape[1] > n and res.q.shape[0]
+        else 0.0,
         "max_tip_deflection": tip_deflection(res),
         "settle": settle,
     }

@@ -47,7 +47,9 @@ def estimate_correlation(res: SimulationResult, settle: float = 2.0) -> list[flo
     return out
 
 
-def verdict(case: int, metrics: dict[str, dict], results: dict[str, SimulationResult]) -> tuple[str, str]:
+def verdict(
+    case: int, metrics: dict[str, dict], results: dict[str, SimulationResult]
+) -> tuple[str, str]:
     """(short verdict, explanation) of the paper's claim for one scenario."""
     a, b = ("composite", "error") if case == 1 else ("observer", "no_observer")
     ma, mb = metrics[a], metrics[b]
@@ -58,23 +60,36 @@ def verdict(case: int, metrics: dict[str, dict], results: dict[str, SimulationRe
             f"t = {_fmt(mb['t_fail'])} s)",
         )
     if ma["status"] != "ok":
-        return "does not hold", f"{LABELS[a]} diverges at t = {_fmt(ma['t_fail'])} s, {LABELS[b]} does not"
+        return (
+            "does not hold",
+            f"{LABELS[a]} diverges at t = {_fmt(ma['t_fail'])} s, {LABELS[b]} does not",
+        )
     if mb["status"] != "ok":
-        return "holds (trivially)", f"{LABELS[b]} diverges at t = {_fmt(mb['t_fail'])} s, {LABELS[a]} does not"
+        return (
+            "holds (trivially)",
+            f"{LABELS[b]} diverges at t = {_fmt(mb['t_fail'])} s, {LABELS[a]} does not",
+        )
     late = ma["rms_e_late"] is not None and mb["rms_e_late"] is not None
     ra = np.asarray(ma["rms_e_late"] if late else ma["rms_e"])
     rb = np.asarray(mb["rms_e_late"] if late else mb["rms_e"])
     ratio = ra / rb
     better = ratio < 1.0
-    window = f"after {ma['settle']:g} s" if late else "over [0, T] (the run is shorter than the settling window)"
-    txt = "RMS error ratio " + f"{LABELS[a]} / {LABELS[b]} {window}: " + ", ".join(
-        f"y{i + 1} {r:.3g}" for i, r in enumerate(ratio)
+    window = (
+        f"after {ma['settle']:g} s"
+        if late
+        else "over [0, T] (the run is shorter than the settling window)"
+    )
+    txt = (
+        "RMS error ratio "
+        + f"{LABELS[a]} / {LABELS[b]} {window}: "
+        + ", ".join(f"y{i + 1} {r:.3g}" for i, r in enumerate(ratio))
     )
     if case == 2:
         corr = estimate_correlation(results[a], ma["settle"])
         if corr is not None:
-            txt += f"; correlation of D̂ with the true lumped unknown after {ma['settle']:g} s: " + ", ".join(
-                f"{c:.3f}" for c in corr
+            txt += (
+                f"; correlation of D̂ with the true lumped unknown after {ma['settle']:g} s: "
+                + ", ".join(f"{c:.3f}" for c in corr)
             )
     if better.all():
         strong = case == 2 and bool((ratio < 0.5).all())
@@ -84,8 +99,12 @@ def verdict(case: int, metrics: dict[str, dict], results: dict[str, SimulationRe
     return "does not hold", txt
 
 
-def scenario_section(cfg: dict, results: dict[str, SimulationResult], analysis_text: str | None,
-                     figure_names: list[str]) -> tuple[str, dict]:
+def scenario_section(
+    cfg: dict,
+    results: dict[str, SimulationResult],
+    analysis_text: str | None,
+    figure_names: list[str],
+) -> tuple[str, dict]:
     case = cfg["case"]
     metrics = {name: run_metrics(r) for name, r in results.items()}
     v, why = verdict(case, metrics, results)
@@ -95,7 +114,11 @@ def scenario_section(cfg: dict, results: dict[str, SimulationResult], analysis_t
     lines.append(f"**Literal paper configuration:** {'yes' if cfg.get('literal') else 'no'}.")
     if cfg.get("departures"):
         lines.append("")
-        lines.append("Departures from the paper:" if not cfg.get("literal") else "Choices where the paper is silent:")
+        lines.append(
+            "Departures from the paper:"
+            if not cfg.get("literal")
+            else "Choices where the paper is silent:"
+        )
         lines += [f"- {d}" for d in cfg["departures"]]
     lines += [
         "",
@@ -109,9 +132,21 @@ def scenario_section(cfg: dict, results: dict[str, SimulationResult], analysis_t
         )
     lines += ["", f"**Paper's claim:** {CLAIMS[case]}.", "", f"**Here:** {v}: {why}."]
     if analysis_text:
-        lines += ["", "<details><summary>Linear analysis (flexarm analyze)</summary>", "", "```", analysis_text.rstrip(), "```", "", "</details>"]
+        lines += [
+            "",
+            "<details><summary>Linear analysis (flexarm analyze)</summary>",
+            "",
+            "```",
+            analysis_text.rstrip(),
+            "```",
+            "",
+            "</details>",
+        ]
     if figure_names:
-        lines += ["", "Figures: " + ", ".join(f"[{f}]({cfg['name']}/figures/{f}.png)" for f in figure_names)]
+        lines += [
+            "",
+            "Figures: " + ", ".join(f"[{f}]({cfg['name']}/figures/{f}.png)" for f in figure_names),
+        ]
     lines.append("")
     summary = {"verdict": v, "explanation": why, "metrics": metrics}
     return "\n".join(lines), summary

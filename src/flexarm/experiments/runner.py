@@ -44,7 +44,9 @@ def build_arm(cfg: dict) -> FlexibleArm:
     a = cfg["arm"]
     if a["preset"] not in PRESETS:
         raise ParameterError(f"unknown arm.preset {a['preset']!r}; valid: {', '.join(PRESETS)}")
-    params = PRESETS[a["preset"]](n_modes=a["n_modes"], damping_ratio=a["damping_ratio"], gravity=a["gravity"])
+    params = PRESETS[a["preset"]](
+        n_modes=a["n_modes"], damping_ratio=a["damping_ratio"], gravity=a["gravity"]
+    )
     return FlexibleArm(params, inertia=a["inertia"])
 
 
@@ -59,10 +61,14 @@ def build_internal(cfg: dict, arm: FlexibleArm) -> InternalGains | None:
             )
         return g
     if mode == "pole_placement":
-        return place_internal_poles(arm, damping_ratio=cfg["controller"]["internal"]["damping_ratio"])
+        return place_internal_poles(
+            arm, damping_ratio=cfg["controller"]["internal"]["damping_ratio"]
+        )
     if mode == "none":
         return None
-    raise ParameterError(f"unknown controller.internal.mode {mode!r}; valid: printed, pole_placement, none")
+    raise ParameterError(
+        f"unknown controller.internal.mode {mode!r}; valid: printed, pole_placement, none"
+    )
 
 
 def build(cfg: dict) -> Setup:
@@ -93,7 +99,13 @@ def build(cfg: dict) -> Setup:
             centers=grid_centers(2 * n, tuple(nn_cfg["levels"])),
             width=nn_cfg["width"],
         )
-        nn = NNParams(beta=nn_cfg["beta"], gamma=nn_cfg["gamma"], gamma_z=nn_cfg["gamma_z"], xi=nn_cfg["xi"], network=net)
+        nn = NNParams(
+            beta=nn_cfg["beta"],
+            gamma=nn_cfg["gamma"],
+            gamma_z=nn_cfg["gamma_z"],
+            xi=nn_cfg["xi"],
+            network=net,
+        )
         controllers = {
             "composite": composite_learning(arm, nn=nn, **common),
             "error": error_learning(arm, nn=nn, **common),
@@ -101,7 +113,9 @@ def build(cfg: dict) -> Setup:
         disturbance = SinusoidalDisturbance.none()
     else:
         d = cfg["disturbance"]
-        disturbance = SinusoidalDisturbance(d["offset"], d["amplitude"], d["omega"], 0.0, tuple(d["joints"]))
+        disturbance = SinusoidalDisturbance(
+            d["offset"], d["amplitude"], d["omega"], 0.0, tuple(d["joints"])
+        )
         controllers = {
             "observer": observer_control(arm, k_d2=c["observer"]["k_d2"], **common),
             "no_observer": no_observer(arm, **common),
@@ -135,7 +149,9 @@ def run_setup(setup: Setup, *, progress: bool = False) -> dict[str, SimulationRe
     return out
 
 
-def run_scenario(name_or_path: str | Path, overrides: dict | None = None, **kw) -> dict[str, SimulationResult]:
+def run_scenario(
+    name_or_path: str | Path, overrides: dict | None = None, **kw
+) -> dict[str, SimulationResult]:
     """Run a built-in scenario (``flexarm list``) or a TOML file.
 
     Returns results keyed ``composite`` and ``error`` (case 1) or ``observer`` and

@@ -77,7 +77,11 @@ SCHEMA: dict[str, Any] = {
             "width": 1.0,  # b, in scaled input units
             "input": "y_ydot",  # y_ydot | e1_e2
             "scale": [],  # z_bar = scale * z; [] = spec default [1 (n times), 1/(2 pi) (n times)]
-            "levels": [-1.0, 0.0, 1.0],  # centres: grid of these levels on every input axis (3^4 = 81)
+            "levels": [
+                -1.0,
+                0.0,
+                1.0,
+            ],  # centres: grid of these levels on every input axis (3^4 = 81)
         },
         "observer": {
             "k_d2": [5.0, 5.0],  # 1/s, eq. (41)
@@ -94,7 +98,9 @@ def _merge(base: dict, new: dict, schema: dict, where: str) -> None:
             raise ParameterError(unknown_key_message(key, schema, where or "scenario"))
         if isinstance(schema[key], dict):
             if not isinstance(val, dict):
-                raise ParameterError(f"scenario key {where + '.' if where else ''}{key} must be a table")
+                raise ParameterError(
+                    f"scenario key {where + '.' if where else ''}{key} must be a table"
+                )
             _merge(base[key], val, schema[key], f"{where}.{key}" if where else key)
         else:
             base[key] = _coerce(val, schema[key], f"{where}.{key}" if where else key)
@@ -147,7 +153,9 @@ def _coerce(value, default, path):
             if value.lower() in ("inf", "+inf"):
                 value = math.inf
             else:
-                raise ParameterError(f"scenario key {path}: cannot parse {value!r} as a TOML value") from None
+                raise ParameterError(
+                    f"scenario key {path}: cannot parse {value!r} as a TOML value"
+                ) from None
     if isinstance(default, bool):
         if not isinstance(value, bool):
             raise ParameterError(f"scenario key {path} must be true or false, got {value!r}")
@@ -176,7 +184,9 @@ def load_scenario(name_or_path: str | Path, overrides: dict | None = None) -> di
     text = None
     path = Path(str(name_or_path))
     if str(name_or_path) in builtin_names():
-        text = (resources.files("flexarm") / "scenarios" / f"{name_or_path}.toml").read_text(encoding="utf-8")
+        text = (resources.files("flexarm") / "scenarios" / f"{name_or_path}.toml").read_text(
+            encoding="utf-8"
+        )
         source = f"builtin:{name_or_path}"
     elif path.suffix == ".toml" and path.is_file():
         text = path.read_text(encoding="utf-8")

@@ -20,7 +20,7 @@ import numpy as np
 import scipy.linalg
 
 from .. import _validation as v
-from ..errors import DimensionError, ParameterError
+from ..errors import ParameterError
 from . import _kernels as kn
 from .modes import LinkModes, arm_modes
 from .params import ArmParams
@@ -94,7 +94,9 @@ class FlexibleArm:
 
     def __init__(self, params: ArmParams, inertia: str = "first_order") -> None:
         if not isinstance(params, ArmParams):
-            raise TypeError(f"FlexibleArm: params must be an ArmParams, got {type(params).__name__}")
+            raise TypeError(
+                f"FlexibleArm: params must be an ArmParams, got {type(params).__name__}"
+            )
         self.params = params
         self.inertia = v.choice("FlexibleArm", "inertia", inertia, INERTIA_OPTIONS)
         self.modes: tuple[LinkModes, ...] = arm_modes(params)
@@ -221,19 +223,30 @@ class FlexibleArm:
         Phi[:, 1::2] = np.cos(s)
         Phi[:, 2::2] = np.sin(s)
         coef = np.zeros((nb, nd + 1, N, N))
-        base = np.array([kn.mass_matrix_generic(np.concatenate([th, np.zeros(nd)]), data) for th in thetas])
+        base = np.array(
+            [kn.mass_matrix_generic(np.concatenate([th, np.zeros(nd)]), data) for th in thetas]
+        )
         coef[:, 0] = np.linalg.lstsq(Phi, base.reshape(P, -1), rcond=None)[0].reshape(nb, N, N)
         for k in range(nd):
             dk = np.zeros(nd)
             dk[k] = 1.0
-            Mk = np.array([kn.mass_matrix_generic(np.concatenate([th, dk]), data) for th in thetas]) - base
-            coef[:, k + 1] = np.linalg.lstsq(Phi, Mk.reshape(P, -1), rcond=None)[0].reshape(nb, N, N)
+            Mk = (
+                np.array([kn.mass_matrix_generic(np.concatenate([th, dk]), data) for th in thetas])
+                - base
+            )
+            coef[:, k + 1] = np.linalg.lstsq(Phi, Mk.reshape(P, -1), rcond=None)[0].reshape(
+                nb, N, N
+            )
         coef[np.abs(coef) < 1e-15 * np.abs(coef).max()] = 0.0
         flat = np.ascontiguousarray(coef.reshape(nb * (nd + 1), N * N))
         rows, cols = np.nonzero(flat)
         blk = np.searchsorted(rows, np.arange(flat.shape[0] + 1)).astype(np.int64)
         fast = data._replace(
-            fast=True, coef=flat, nz_ij=cols.astype(np.int64), nz_v=flat[rows, cols].copy(), nz_blk=blk
+            fast=True,
+            coef=flat,
+            nz_ij=cols.astype(np.int64),
+            nz_v=flat[rows, cols].copy(),
+            nz_blk=blk,
         )
         for _ in range(5):
             q = np.concatenate([rng.uniform(-np.pi, np.pi, n), rng.uniform(-0.05, 0.05, nd)])
@@ -336,7 +349,9 @@ class FlexibleArm:
         C = np.zeros((self.n, self.N - self.n))
         for i, md in enumerate(self.modes):
             sl = self.delta_slice(i)
-            C[i, sl.start - self.n : sl.stop - self.n] = alpha[i] / self.params.links[i].length * md.tip_value
+            C[i, sl.start - self.n : sl.stop - self.n] = (
+                alpha[i] / self.params.links[i].length * md.tip_value
+            )
         return C
 
     def io_terms(self, q, qdot, alpha):
@@ -363,7 +378,11 @@ class FlexibleArm:
         With y ≡ 0, θ = −Cδ and ``(M22 − M21 C) δ̈ + D2 δ̇ + K2 δ = 0``.
         """
         alpha = self._alpha(alpha)
-        theta = np.zeros(self.n) if theta is None else v.vector("FlexibleArm", "theta", theta, self.n, "rad")
+        theta = (
+            np.zeros(self.n)
+            if theta is None
+            else v.vector("FlexibleArm", "theta", theta, self.n, "rad")
+        )
         C = self.output_matrix(alpha)
         q0 = np.concatenate([theta, np.zeros(self.N - self.n)])
         M = self.mass_matrix(q0)
@@ -374,7 +393,9 @@ class FlexibleArm:
         eig = np.linalg.eigvals(np.linalg.solve(Mz, K2))
         eig = eig[np.argsort(eig.real)]
         nd = self.N - n
-        A = np.block([[np.zeros((nd, nd)), np.eye(nd)], [-np.linalg.solve(Mz, K2), -np.linalg.solve(Mz, D2)]])
+        A = np.block(
+            [[np.zeros((nd, nd)), np.eye(nd)], [-np.linalg.solve(Mz, K2), -np.linalg.solve(Mz, D2)]]
+        )
         poles = np.linalg.eigvals(A) if nd else np.zeros(0, complex)
         scale = max(1.0, float(np.abs(poles).max())) if nd else 1.0
         mp = bool(np.all(poles.real <= tol * scale))
@@ -409,7 +430,9 @@ class FlexibleArm:
                 h = 1e-6
                 dq = np.zeros(N)
                 dq[k] = h
-                dG[:, k] = (kn.gravity_forces(q0 + dq, self.data) - kn.gravity_forces(q0 - dq, self.data)) / (2 * h)
+                dG[:, k] = (
+                    kn.gravity_forces(q0 + dq, self.data) - kn.gravity_forces(q0 - dq, self.data)
+                ) / (2 * h)
         Kt = np.diag(self.data.K) + dG
         Minv = np.linalg.inv(M)
         A = np.block([[np.zeros((N, N)), np.eye(N)], [-Minv @ Kt, -Minv @ np.diag(self.data.D)]])
@@ -466,7 +489,11 @@ class FlexibleArm:
         ``joints="free"``: zero joint torque; the n rigid-body modes (ω = 0) are dropped.
         """
         joints = v.choice("FlexibleArm", "joints", joints, JOINT_OPTIONS)
-        theta = np.zeros(self.n) if theta is None else v.vector("FlexibleArm", "theta", theta, self.n, "rad")
+        theta = (
+            np.zeros(self.n)
+            if theta is None
+            else v.vector("FlexibleArm", "theta", theta, self.n, "rad")
+        )
         q0 = self.equilibrium(theta)
         M = self.mass_matrix(q0)
         K = np.diag(self.data.K)

@@ -154,7 +154,7 @@ class LinkModes:
         return self.rho * self.shapes(x) @ (w * x)
 
     @cached_property
-    def Z(self) -> np.ndarray:  # noqa: N802
+    def Z(self) -> np.ndarray:
         """∫ρ φ_j φ_k dx (kg), shape (m, m)."""
         x, w = self._quad
         phi = self.shapes(x)
@@ -226,9 +226,7 @@ def link_modes(
         return raw
     x, w = raw._quad
     phi = raw.shapes(x)
-    gen_mass = (
-        rho * (phi**2) @ w + tip_mass * raw.tip_value**2 + tip_inertia * raw.tip_slope**2
-    )
+    gen_mass = rho * (phi**2) @ w + tip_mass * raw.tip_value**2 + tip_inertia * raw.tip_slope**2
     scale = np.sqrt(rho * length / gen_mass)
     scale = scale * np.sign(phi @ w)  # ∫ρφ > 0
     return LinkModes(length, rho, EI, tip_mass, tip_inertia, beta, omega, coef * scale[:, None])

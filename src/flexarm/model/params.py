@@ -74,7 +74,9 @@ class LinkParams:
                         f"({r * self.length} kg) disagree; give only one"
                     )
             else:
-                raise ParameterError(f"{who}: give exactly one of mass (kg) or linear_density (kg/m)")
+                raise ParameterError(
+                    f"{who}: give exactly one of mass (kg) or linear_density (kg/m)"
+                )
         if self.mass is not None:
             m = v.positive(who, "mass", self.mass, "kg")
             set_(self, "mass", m)
@@ -90,7 +92,10 @@ class LinkParams:
             self,
             "damping_ratio",
             v.nonnegative(
-                who, "damping_ratio", self.damping_ratio, "dimensionless",
+                who,
+                "damping_ratio",
+                self.damping_ratio,
+                "dimensionless",
                 "negative damping injects energy",
             ),
         )
@@ -98,13 +103,16 @@ class LinkParams:
             self,
             "joint_damping",
             v.nonnegative(
-                who, "joint_damping", self.joint_damping, "N·m·s/rad",
+                who,
+                "joint_damping",
+                self.joint_damping,
+                "N·m·s/rad",
                 "negative damping injects energy",
             ),
         )
 
     @property
-    def EI(self) -> float:  # noqa: N802 - the paper's symbol
+    def EI(self) -> float:
         """Flexural rigidity EI (N m^2)."""
         return self.flexural_rigidity
 
@@ -152,7 +160,9 @@ class ArmParams:
                 )
         object.__setattr__(self, "links", links)
         object.__setattr__(
-            self, "payload_mass", v.nonnegative("ArmParams", "payload_mass", self.payload_mass, "kg")
+            self,
+            "payload_mass",
+            v.nonnegative("ArmParams", "payload_mass", self.payload_mass, "kg"),
         )
         object.__setattr__(
             self,
@@ -209,7 +219,9 @@ class ArmParams:
         links = tuple(
             LinkParams(name=str(i + 1), **{k: col[i] for k, col in cols.items()}) for i in range(n)
         )
-        return cls(links, payload_mass=payload_mass, payload_inertia=payload_inertia, gravity=gravity)
+        return cls(
+            links, payload_mass=payload_mass, payload_inertia=payload_inertia, gravity=gravity
+        )
 
     @property
     def n_links(self) -> int:

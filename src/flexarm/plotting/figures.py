@@ -384,8 +384,17 @@ def _clip_initial_transient(ax: Axes, t: np.ndarray, curves: list[np.ndarray]) -
     span = max(hi - lo, 1e-9 * max(1.0, abs(hi)))
     if full.min() < lo - 2 * span or full.max() > hi + 2 * span:
         ax.set_ylim(lo - 0.3 * span, hi + 0.3 * span)
-        ax.text(0.99, 0.03, "initial transient clipped", transform=ax.transAxes, ha="right",
-                va="bottom", fontsize="small", color="0.3", style="italic")
+        ax.text(
+            0.99,
+            0.03,
+            "initial transient clipped",
+            transform=ax.transAxes,
+            ha="right",
+            va="bottom",
+            fontsize="small",
+            color="0.3",
+            style="italic",
+        )
 
 
 def _disturbance_figure(series, n: int, span, title: str) -> Figure:
@@ -419,7 +428,9 @@ def _disturbance_figure(series, n: int, span, title: str) -> Figure:
         if (true is None or true.shape[1] <= i) and (est is None or est.shape[1] <= i):
             _no_data(ax, "observer_estimate / true_unknown")
         else:
-            _clip_initial_transient(ax, src.t, [a[:, i] for a in (true, est) if a is not None and a.shape[1] > i])
+            _clip_initial_transient(
+                ax, src.t, [a[:, i] for a in (true, est) if a is not None and a.shape[1] > i]
+            )
         ax.set_ylabel(f"$\\hat{{D}}_{{{j}}}$ (rad/s$^2$)")
     if src.diverged and src.t_fail is not None:
         for ax in cols:

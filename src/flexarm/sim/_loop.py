@@ -145,13 +145,12 @@ def run_builtin(ad, cd, rd, dd, x0, K, nsub, max_state):
     k_last = K
     t_fail = np.nan
     x_fail = x0.copy()
-    zero_n = np.zeros(n)
     for k in range(K + 1):
         t = k * Ts
         q = x[:N].copy()
         qd = x[N:].copy()
         yr, ydr, yddr = ref_eval(rd, t)
-        u, u_ex, u_in, s_new, diag, cst = _law.update(cd, ad, q, qd, yr, ydr, yddr, s)
+        u, u_ex, _u_in, s_new, diag, cst = _law.update(cd, ad, q, qd, yr, ydr, yddr, s)
         X[k] = x
         YR[k] = yr
         YRD[k] = ydr
@@ -179,7 +178,19 @@ def run_builtin(ad, cd, rd, dd, x0, K, nsub, max_state):
         if k == K:
             break
         xn, st, c, steps, x_ok = advance_k1(
-            ad, dd, x, t, h, nsub, u_hold, cd.k_delta, cd.k_delta_dot, cd.uin_continuous, max_state, k1, ok1
+            ad,
+            dd,
+            x,
+            t,
+            h,
+            nsub,
+            u_hold,
+            cd.k_delta,
+            cd.k_delta_dot,
+            cd.uin_continuous,
+            max_state,
+            k1,
+            ok1,
         )
         if st != OK:
             status = st
@@ -202,12 +213,22 @@ def one_sample(ad, cd, rd, dd, x, s, t, nsub, max_state):
     q = x[:N].copy()
     qd = x[N:].copy()
     yr, ydr, yddr = ref_eval(rd, t)
-    u, u_ex, u_in, s_new, diag, cst = _law.update(cd, ad, q, qd, yr, ydr, yddr, s)
+    u, u_ex, _u_in, s_new, _diag, cst = _law.update(cd, ad, q, qd, yr, ydr, yddr, s)
     if cst != 0:
         return x.copy(), s.copy(), ST_SINGULAR_B
     u_hold = u_ex if cd.uin_continuous else u
-    xn, st, c, steps, x_ok = advance(
-        ad, dd, x, t, cd.Ts / nsub, nsub, u_hold, cd.k_delta, cd.k_delta_dot, cd.uin_continuous, max_state
+    xn, st, _c, _steps, _x_ok = advance(
+        ad,
+        dd,
+        x,
+        t,
+        cd.Ts / nsub,
+        nsub,
+        u_hold,
+        cd.k_delta,
+        cd.k_delta_dot,
+        cd.uin_continuous,
+        max_state,
     )
     return xn, s_new, st
 
@@ -219,11 +240,10 @@ def closed_loop_field(ad, cd, rd, dd, x, s, t):
     Valid for the forward-Euler rule, where s_k+1 = s_k + Ts ṡ exactly.
     """
     N = ad.N
-    n = ad.n
     q = x[:N].copy()
     qd = x[N:].copy()
     yr, ydr, yddr = ref_eval(rd, t)
-    u, u_ex, u_in, s_new, diag, cst = _law.update(cd, ad, q, qd, yr, ydr, yddr, s)
+    u, _u_ex, _u_in, s_new, _diag, cst = _law.update(cd, ad, q, qd, yr, ydr, yddr, s)
     out = np.empty(2 * N + s.shape[0])
     tau = u + dist_eval(dd, t)
     qdd, ok = kn.forward_dynamics(q, qd, tau, ad)

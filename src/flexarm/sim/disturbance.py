@@ -40,8 +40,15 @@ class SinusoidalDisturbance:
     joints: tuple[int, ...] | None = None  # 1-based joint numbers; None = all
 
     def __post_init__(self) -> None:
-        for name, unit in (("offset", "N·m"), ("amplitude", "N·m"), ("omega", "rad/s"), ("phase", "rad")):
-            object.__setattr__(self, name, v.finite("SinusoidalDisturbance", name, getattr(self, name), unit))
+        for name, unit in (
+            ("offset", "N·m"),
+            ("amplitude", "N·m"),
+            ("omega", "rad/s"),
+            ("phase", "rad"),
+        ):
+            object.__setattr__(
+                self, name, v.finite("SinusoidalDisturbance", name, getattr(self, name), unit)
+            )
         if self.joints is not None:
             js = tuple(int(v.integer("SinusoidalDisturbance", "joints", j, 1)) for j in self.joints)
             object.__setattr__(self, "joints", js)
@@ -62,7 +69,9 @@ class SinusoidalDisturbance:
         else:
             for j in self.joints:
                 if j > n:
-                    raise v.ParameterError(f"SinusoidalDisturbance.joints: joint {j} > n_links = {n}")
+                    raise v.ParameterError(
+                        f"SinusoidalDisturbance.joints: joint {j} > n_links = {n}"
+                    )
                 mask[j - 1] = 1.0
         return DistData(self.offset, self.amplitude, self.omega, self.phase, mask)
 

@@ -64,7 +64,9 @@ class SimulationResult:
 
     def __post_init__(self) -> None:
         if self.status not in ("ok", "diverged"):
-            raise ValueError(f"SimulationResult.status must be 'ok' or 'diverged', got {self.status!r}")
+            raise ValueError(
+                f"SimulationResult.status must be 'ok' or 'diverged', got {self.status!r}"
+            )
         if self.status == "ok":
             for name in SIGNALS:
                 if not np.all(np.isfinite(getattr(self, name))):
@@ -120,7 +122,9 @@ class SimulationResult:
             "fail_component": self.fail_component,
             "last_state": None if self.last_state is None else [float(x) for x in self.last_state],
             "coordinate_names": list(self.coordinate_names),
-            "diagnostic_shapes": {k: list(np.asarray(a).shape[1:]) for k, a in self.diagnostics.items()},
+            "diagnostic_shapes": {
+                k: list(np.asarray(a).shape[1:]) for k, a in self.diagnostics.items()
+            },
             "metadata": self.metadata,
         }
 
@@ -134,14 +138,18 @@ class SimulationResult:
         names, table = self._columns()
         with atomic_path(path) as tmp:
             np.savetxt(tmp, table, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
-        write_text(path.with_suffix(".json"), json.dumps(self._meta(), indent=2, default=_json_default))
+        write_text(
+            path.with_suffix(".json"), json.dumps(self._meta(), indent=2, default=_json_default)
+        )
         return path
 
     def _save_netcdf(self, path: Path) -> Path:
         import xarray as xr
 
         coord = list(self.coordinate_names) or [f"q{i}" for i in range(self.q.shape[1])]
-        ds = xr.Dataset(coords={"time": self.time, "coordinate": coord, "joint": np.arange(1, self.n + 1)})
+        ds = xr.Dataset(
+            coords={"time": self.time, "coordinate": coord, "joint": np.arange(1, self.n + 1)}
+        )
         for sig in SIGNALS:
             dims = ("time", "coordinate") if sig in ("q", "qdot") else ("time", "joint")
             ds[sig] = (dims, getattr(self, sig))
@@ -168,7 +176,9 @@ class SimulationResult:
 
         def group(prefix):
             keys = [h for h in header if h.startswith(prefix + "[")]
-            return np.column_stack([cols[k] for k in keys]) if keys else np.zeros((table.shape[0], 0))
+            return (
+                np.column_stack([cols[k] for k in keys]) if keys else np.zeros((table.shape[0], 0))
+            )
 
         kw = {sig: group(sig) for sig in SIGNALS}
         diags = {}

@@ -16,8 +16,14 @@ import numpy as np
 
 from .. import __version__
 from .. import _validation as v
-from ..control import BuiltinController, Controller, SinusoidalReference
-from ..errors import ControllerError, ParameterError, SimulationDiverged, SimulationError, SingularInputGainError
+from ..control import BuiltinController, SinusoidalReference
+from ..errors import (
+    ControllerError,
+    ParameterError,
+    SimulationDiverged,
+    SimulationError,
+    SingularInputGainError,
+)
 from ..model import FlexibleArm
 from ..model import _kernels as kn
 from . import _loop
@@ -45,7 +51,9 @@ def _steps(Ts: float, dt: float | None) -> tuple[float, int]:
     ratio = Ts / dt
     nsub = round(ratio)
     if abs(ratio - nsub) > 1e-9 * ratio:
-        raise ParameterError(f"simulate: Ts must be an integer multiple of dt (Ts/dt = {ratio:.4g})")
+        raise ParameterError(
+            f"simulate: Ts must be an integer multiple of dt (Ts/dt = {ratio:.4g})"
+        )
     return Ts / nsub, nsub
 
 
@@ -58,12 +66,16 @@ def _ref_sample(reference, t: float, n: int):
     ref = reference(t)
     if not isinstance(ref, tuple | list) or len(ref) != 3:
         got = f"{len(ref)} items" if isinstance(ref, tuple | list) else type(ref).__name__
-        raise ParameterError(f"reference must return (y_r, ẏ_r, ÿ_r) (rad, rad/s, rad/s²), got {got} at t={t:g} s")
+        raise ParameterError(
+            f"reference must return (y_r, ẏ_r, ÿ_r) (rad, rad/s, rad/s²), got {got} at t={t:g} s"
+        )
     out = []
     for name, r in zip(("y_r", "ẏ_r", "ÿ_r"), ref, strict=True):
         a = np.asarray(r, dtype=float)
         if a.shape != (n,):
-            raise ParameterError(f"reference returned {name} of shape {a.shape}, expected ({n},) at t={t:g} s")
+            raise ParameterError(
+                f"reference returned {name} of shape {a.shape}, expected ({n},) at t={t:g} s"
+            )
         if not np.all(np.isfinite(a)):
             raise ParameterError(f"reference returned non-finite {name} = {a} at t={t:g} s")
         out.append(a)
@@ -132,7 +144,9 @@ def simulate(
     if not isinstance(arm, FlexibleArm):
         raise TypeError("simulate: arm must be a FlexibleArm")
     if not hasattr(controller, "sample_period") or not hasattr(controller, "update"):
-        raise TypeError("simulate: controller needs sample_period, init_state and update (see flexarm.control.Controller)")
+        raise TypeError(
+            "simulate: controller needs sample_period, init_state and update (see flexarm.control.Controller)"
+        )
     Ts = v.positive("simulate", "Ts", controller.sample_period, "s")
     T = v.positive("simulate", "t_final", t_final, "s")
     if T < Ts * (1 - 1e-12):
@@ -148,7 +162,9 @@ def simulate(
     if reference is None:
         reference = SinusoidalReference.paper(n)
     if isinstance(reference, SinusoidalReference) and reference.n != n:
-        raise ParameterError(f"simulate: reference has {reference.n} outputs, the arm has {n} links")
+        raise ParameterError(
+            f"simulate: reference has {reference.n} outputs, the arm has {n} links"
+        )
     disturbance = disturbance or SinusoidalDisturbance.none()
     dd = disturbance.data(n)
     if x0 is None:
@@ -174,12 +190,16 @@ def simulate(
         "controller_name": _name(controller),
         "sample_period": Ts,
         "dt": h,
-        "integrator": integrator if integrator != "solve_ivp" else f"solve_ivp(DOP853, rtol={rtol}, atol={atol})",
+        "integrator": integrator
+        if integrator != "solve_ivp"
+        else f"solve_ivp(DOP853, rtol={rtol}, atol={atol})",
         "t_final": T,
         "inertia": arm.inertia,
         "n_links": n,
         "n_modes": list(arm.n_modes),
-        "tip_shape_values": [md.tip_value.tolist() for md in arm.modes],  # φ_ij(l_i), for deflections
+        "tip_shape_values": [
+            md.tip_value.tolist() for md in arm.modes
+        ],  # φ_ij(l_i), for deflections
         "alpha": None if alpha is None else [float(a) for a in alpha],
         "disturbance": repr(disturbance),
         "reference": repr(reference),
@@ -187,7 +207,9 @@ def simulate(
     }
     builtin = isinstance(controller, BuiltinController)
     if builtin and compiled and integrator == "rk4" and isinstance(reference, SinusoidalReference):
-        out = _loop.run_builtin(arm.data, controller.data, reference.data(), dd, x0, K, nsub, max_state)
+        out = _loop.run_builtin(
+            arm.data, controller.data, reference.data(), dd, x0, K, nsub, max_state
+        )
         X, U, YR, YRD, FD, TRUE, DIAG, status, comp, k_last, t_fail, x_fail = out
         m = k_last + 1
         diags = _diag_columns(DIAG[:m], n)
@@ -196,13 +218,43 @@ def simulate(
         u_ex = DIAG[:m, :n]
         u_in = DIAG[:m, n : 2 * n]
         res = _assemble(
-            arm, C, Ts, X[:m], U[:m], u_ex, u_in, YR[:m], YRD[:m], FD[:m], diags, int(status),
-            int(comp), float(t_fail), x_fail, state_names, meta,
+            arm,
+            C,
+            Ts,
+            X[:m],
+            U[:m],
+            u_ex,
+            u_in,
+            YR[:m],
+            YRD[:m],
+            FD[:m],
+            diags,
+            int(status),
+            int(comp),
+            float(t_fail),
+            x_fail,
+            state_names,
+            meta,
         )
     else:
         res = _python_loop(
-            arm, controller, reference, dd, x0, K, Ts, h, nsub, integrator, rtol, atol, max_state, C,
-            state_names, meta, progress,
+            arm,
+            controller,
+            reference,
+            dd,
+            x0,
+            K,
+            Ts,
+            h,
+            nsub,
+            integrator,
+            rtol,
+            atol,
+            max_state,
+            C,
+            state_names,
+            meta,
+            progress,
         )
     if res.status != "ok" and on_divergence == "raise":
         raise SimulationDiverged(res.message)
@@ -236,8 +288,25 @@ def _check_step(arm: FlexibleArm, x0: np.ndarray, h: float) -> None:
         )
 
 
-def _assemble(arm, C, Ts, X, U, u_ex, u_in, YR, YRD, FD, diags, status, comp, t_fail, x_fail,
-              state_names, meta) -> SimulationResult:
+def _assemble(
+    arm,
+    C,
+    Ts,
+    X,
+    U,
+    u_ex,
+    u_in,
+    YR,
+    YRD,
+    FD,
+    diags,
+    status,
+    comp,
+    t_fail,
+    x_fail,
+    state_names,
+    meta,
+) -> SimulationResult:
     N = arm.N
     n = arm.n
     m = X.shape[0]
@@ -250,20 +319,60 @@ def _assemble(arm, C, Ts, X, U, u_ex, u_in, YR, YRD, FD, diags, status, comp, t_
     else:
         st = "diverged"
         tf = float(t_fail)
-        comp_name = state_names[comp] if 0 <= comp < len(state_names) else (
-            "B" if status == _loop.ST_SINGULAR_B else "u" if status == _loop.ST_TORQUE else "M(q)"
+        comp_name = (
+            state_names[comp]
+            if 0 <= comp < len(state_names)
+            else (
+                "B"
+                if status == _loop.ST_SINGULAR_B
+                else "u"
+                if status == _loop.ST_TORQUE
+                else "M(q)"
+            )
         )
         msg = f"diverged at t={tf:.6g} s in component {comp_name}: {_REASONS[status]}"
     # the last logged sample must be finite; anything else was cut above
     return SimulationResult(
-        time=time, q=q, qdot=qd, y=y, y_ref=YR, ydot_ref=YRD, u=U, u_ex=u_ex, u_in=u_in, f_d=FD,
-        diagnostics=diags, status=st, t_fail=tf, message=msg, fail_component=comp_name,
-        last_state=np.asarray(x_fail, dtype=float), coordinate_names=tuple(arm.coordinate_names), metadata=meta,
+        time=time,
+        q=q,
+        qdot=qd,
+        y=y,
+        y_ref=YR,
+        ydot_ref=YRD,
+        u=U,
+        u_ex=u_ex,
+        u_in=u_in,
+        f_d=FD,
+        diagnostics=diags,
+        status=st,
+        t_fail=tf,
+        message=msg,
+        fail_component=comp_name,
+        last_state=np.asarray(x_fail, dtype=float),
+        coordinate_names=tuple(arm.coordinate_names),
+        metadata=meta,
     )
 
 
-def _python_loop(arm, controller, reference, dd, x0, K, Ts, h, nsub, integrator, rtol, atol,
-                 max_state, C, state_names, meta, progress) -> SimulationResult:
+def _python_loop(
+    arm,
+    controller,
+    reference,
+    dd,
+    x0,
+    K,
+    Ts,
+    h,
+    nsub,
+    integrator,
+    rtol,
+    atol,
+    max_state,
+    C,
+    state_names,
+    meta,
+    progress,
+) -> SimulationResult:
     from .disturbance import dist_eval
 
     n, N = arm.n, arm.N
@@ -294,12 +403,16 @@ def _python_loop(arm, controller, reference, dd, x0, K, Ts, h, nsub, integrator,
             u, new_state, diag = controller.update(t, state, q, qd, ref)
         except SingularInputGainError:
             status, t_fail, x_fail = _loop.ST_SINGULAR_B, t, x.copy()
-            rows_x.append(x.copy()); rows_yr.append(yr); rows_yrd.append(ydr)  # noqa: E702
+            rows_x.append(x.copy())
+            rows_yr.append(yr)
+            rows_yrd.append(ydr)
             rows_fd.append(dist_eval(dd, t))
             break
         u = np.asarray(u, dtype=float)
         if u.shape != (n,):
-            raise ControllerError(f"{name} returned a torque of shape {u.shape} at t={t:.6g} s, expected ({n},)")
+            raise ControllerError(
+                f"{name} returned a torque of shape {u.shape} at t={t:.6g} s, expected ({n},)"
+            )
         if not np.all(np.isfinite(u)):
             raise ControllerError(f"{name} returned non-finite torque at t={t:.6g} s: {u}")
         diag = dict(diag or {})
@@ -309,19 +422,30 @@ def _python_loop(arm, controller, reference, dd, x0, K, Ts, h, nsub, integrator,
         fd = dist_eval(dd, t)
         if builtin and controller.data.kind == 0 and B is not None:
             qdd, ok = kn.forward_dynamics(q, qd, u + fd, arm.data)
-            diag["true_unknown"] = (qdd[:n] + C @ qdd[n:]) - np.asarray(B) @ u_ex if ok else np.zeros(n)
+            diag["true_unknown"] = (
+                (qdd[:n] + C @ qdd[n:]) - np.asarray(B) @ u_ex if ok else np.zeros(n)
+            )
         for key, val in diag.items():
             diag_rows.setdefault(key, []).append(np.atleast_1d(np.asarray(val, dtype=float)).copy())
-        rows_x.append(x.copy()); rows_u.append(u); rows_uex.append(u_ex); rows_uin.append(u_in)  # noqa: E702
-        rows_yr.append(yr); rows_yrd.append(ydr); rows_fd.append(fd)  # noqa: E702
+        rows_x.append(x.copy())
+        rows_u.append(u)
+        rows_uex.append(u_ex)
+        rows_uin.append(u_in)
+        rows_yr.append(yr)
+        rows_yrd.append(ydr)
+        rows_fd.append(fd)
         if k == K:
             break
         u_hold = u_ex if cont else u
         if integrator == "rk4":
-            xn, st, c, steps, x_ok = _loop.advance(arm.data, dd, x, t, h, nsub, u_hold, kdel, kdeld, cont, max_state)
+            xn, st, c, steps, x_ok = _loop.advance(
+                arm.data, dd, x, t, h, nsub, u_hold, kdel, kdeld, cont, max_state
+            )
             tf = (k * nsub + steps + 1) * (Ts / nsub)  # from integers, like t_k
         else:
-            xn, st, c, tf, x_ok = _ivp_interval(arm, dd, x, t, Ts, u_hold, kdel, kdeld, cont, rtol, atol, max_state)
+            xn, st, c, tf, x_ok = _ivp_interval(
+                arm, dd, x, t, Ts, u_hold, kdel, kdeld, cont, rtol, atol, max_state
+            )
         if st != _loop.OK:
             status, comp, t_fail, x_fail = st, c, tf, x_ok
             break
@@ -332,7 +456,10 @@ def _python_loop(arm, controller, reference, dd, x0, K, Ts, h, nsub, integrator,
     m = len(rows_x)
     mu = len(rows_u)
     X = np.array(rows_x)
-    pad = lambda rows: np.array(rows + [np.zeros(n)] * (m - len(rows))) if rows or m else np.zeros((0, n))  # noqa: E731
+
+    def pad(rows):
+        return np.array(rows + [np.zeros(n)] * (m - len(rows))) if rows or m else np.zeros((0, n))
+
     diags = {}
     for key, rows in diag_rows.items():
         arr = np.array(rows)
@@ -341,15 +468,30 @@ def _python_loop(arm, controller, reference, dd, x0, K, Ts, h, nsub, integrator,
         diags[key] = arr
     _ = mu
     return _assemble(
-        arm, C, Ts, X, pad(rows_u), pad(rows_uex), pad(rows_uin), np.array(rows_yr), np.array(rows_yrd),
-        np.array(rows_fd), diags, status, comp, t_fail, x_fail, state_names, meta,
+        arm,
+        C,
+        Ts,
+        X,
+        pad(rows_u),
+        pad(rows_uex),
+        pad(rows_uin),
+        np.array(rows_yr),
+        np.array(rows_yrd),
+        np.array(rows_fd),
+        diags,
+        status,
+        comp,
+        t_fail,
+        x_fail,
+        state_names,
+        meta,
     )
 
 
 def _ivp_interval(arm, dd, x, t0, Ts, u_hold, kdel, kdeld, cont, rtol, atol, max_state):
     from scipy.integrate import solve_ivp
 
-    n, N = arm.n, arm.N
+    _n, _N = arm.n, arm.N
     t1 = t0 + Ts
     bad = {"mass": False}
 
