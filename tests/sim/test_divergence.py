@@ -269,8 +269,11 @@ def test_compiled_and_python_paths_identical(arm, name):
     b = simulate(arm, ctrl, ref, compiled=False, **kw)
     assert a.status == b.status == "ok"
     assert np.array_equal(a.time, b.time)
+    # the same compiled functions, but inlined into different callers: LLVM may contract
+    # multiply-adds differently, so agreement is to round-off, not bitwise
     for sig in SIGNALS:
-        assert np.array_equal(getattr(a, sig), getattr(b, sig)), sig
+        x, y = getattr(a, sig), getattr(b, sig)
+        assert np.abs(x - y).max() <= 1e-12 * max(1.0, np.abs(x).max()), sig
     for key in set(a.diagnostics) & set(b.diagnostics):
         x, y = a.diagnostics[key], b.diagnostics[key]
         assert np.abs(x - y).max() <= 1e-12 * max(1.0, np.abs(x).max()), key

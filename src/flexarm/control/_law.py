@@ -139,6 +139,42 @@ def saturate(u_ex, u_in, lim):
 
 
 @njit(cache=True, nogil=True)
+def inverse_small(A):
+    """A⁻¹ by Gauss-Jordan elimination with partial pivoting on A (overwritten); (A⁻¹, ok)."""
+    n = A.shape[0]
+    inv = np.eye(n)
+    scale = 0.0
+    for i in range(n):
+        for j in range(n):
+            scale = max(scale, abs(A[i, j]))
+    if not (scale > 0.0 and np.isfinite(scale)):
+        return inv, False
+    for c in range(n):
+        p = c
+        for r in range(c + 1, n):
+            if abs(A[r, c]) > abs(A[p, c]):
+                p = r
+        if abs(A[p, c]) <= 1e-13 * scale:
+            return inv, False
+        if p != c:
+            for j in range(n):
+                A[c, j], A[p, j] = A[p, j], A[c, j]
+                inv[c, j], inv[p, j] = inv[p, j], inv[c, j]
+        d = 1.0 / A[c, c]
+        for j in range(n):
+            A[c, j] *= d
+            inv[c, j] *= d
+        for r in range(n):
+            if r != c:
+                f = A[r, c]
+                if f != 0.0:
+                    for j in range(n):
+                        A[r, j] -= f * A[c, j]
+                        inv[r, j] -= f * inv[c, j]
+    return inv, True
+
+
+@njit(cache=True, nogil=True)
 def outputs(C, q, qd, n):
     """y = θ + Cδ and ẏ (eq. 5)."""
     y = q[:n] + mv(C, q, n)
@@ -177,14 +213,7 @@ def input_gain(mode, C, ad, q):
                     acc += C[i, k] * Hc[n + k, j]
                 B[i, j] = acc
     else:
-        M11 = kn.joint_block(q, ad)
-        e = np.zeros(n)
-        for j in range(n):
-            e[:] = 0.0
-            e[j] = 1.0
-            col, okc = solve_small(M11, e)
-            ok = ok and okc
-            B[:, j] = col
+        B, ok = inverse_small(kn.joint_block(q, ad))
     if ok:
         ok = np.all(np.isfinite(B))
     return B, ok

@@ -148,26 +148,32 @@ def _weights(q, n, ang, coef):
 
 @njit(cache=True, nogil=True)
 def _mass_fast(q, n, ang, C, nz_ij, nz_v, nz_blk):
-    """M = Σ_b f_b(θ) (C_b0 + Σ_k δ_k C_bk): exact for the first-order model (sparse pass)."""
+    """M = Σ_b f_b(θ) (C_b0 + Σ_k δ_k C_bk): exact for the first-order model.
+
+    Dense inner loops (they vectorise) over the blocks that have non-zeros.
+    """
     N = q.shape[0]
+    NN = N * N
     f, nb, nk = _weights(q, n, ang, C)
     M = np.zeros((N, N), dtype=q.dtype)
-    Mf = M.reshape(N * N)
+    Mf = M.reshape(NN)
     for b in range(nb):
         for k in range(nk):
             r = b * nk + k
+            if nz_blk[r] == nz_blk[r + 1]:
+                continue
             w = f[b] if k == 0 else f[b] * q[n + k - 1]
-            for p in range(nz_blk[r], nz_blk[r + 1]):
-                Mf[nz_ij[p]] += w * nz_v[p]
+            for ij in range(NN):
+                Mf[ij] += w * C[r, ij]
     return M
 
 
 @njit(cache=True, nogil=True)
 def _mass_bias_fast(q, qd, n, ang, C, nz_ij, nz_v, nz_blk):
-    """M and S together in one pass over the non-zero coefficients (the simulator's hot path).
+    """M and S together in one pass over the coefficient blocks (the simulator's hot path).
 
-    S = Ṁq̇ − ½∇(q̇ᵀMq̇) with Ṁq̇ = Σ_bk d/dt(f_b δ̃_k) C_bk q̇ and ∇ from df_b/ds_b and δ̃_k;
-    about a quarter of the coefficients of an arm are non-zero.
+    S = Ṁq̇ − ½∇(q̇ᵀMq̇) with Ṁq̇ = Σ_bk d/dt(f_b δ̃_k) C_bk q̇ and ∇ from df_b/ds_b and δ̃_k.
+    Blocks without non-zeros (most of them) are skipped; the inner loops are dense.
     """
     N = q.shape[0]
     f, nb, nk = _weights(q, n, ang, C)
@@ -175,7 +181,6 @@ def _mass_bias_fast(q, qd, n, ang, C, nz_ij, nz_v, nz_blk):
     M = np.zeros((N, N))
     Mf = M.reshape(N * N)
     out = np.zeros(2 * N + nb)  # [Ṁq̇ | ∇(q̇ᵀMq̇) | Σ_k δ̃_k w_bk]
-    E = np.empty(N)
     for b in range(nb):
         srate = 0.0
         if b > 0:
@@ -184,29 +189,26 @@ def _mass_bias_fast(q, qd, n, ang, C, nz_ij, nz_v, nz_blk):
                 srate += ang[a, m] * qd[m]
         for k in range(nk):
             r = b * nk + k
-            p0, p1 = nz_blk[r], nz_blk[r + 1]
-            if p0 == p1:
+            if nz_blk[r] == nz_blk[r + 1]:
                 continue
             dk = 1.0 if k == 0 else q[n + k - 1]
             wm = f[b] * dk
             if b == 0 and k == 0:
-                for p in range(p0, p1):
-                    Mf[nz_ij[p]] += nz_v[p]
+                for ij in range(N * N):
+                    Mf[ij] += C[r, ij]
                 continue
             ddk = 0.0 if k == 0 else qd[n + k - 1]
             tot = f[nb + b] * srate * dk + f[b] * ddk
-            for i in range(N):
-                E[i] = 0.0
-            for p in range(p0, p1):
-                ij = nz_ij[p]
-                c = nz_v[p]
-                Mf[ij] += wm * c
-                i = ij // N
-                E[i] += c * qd[ij - i * N]
             w = 0.0
             for i in range(N):
-                w += qd[i] * E[i]
-                out[i] += tot * E[i]
+                acc = 0.0
+                base = i * N
+                for j in range(N):
+                    c = C[r, base + j]
+                    Mf[base + j] += wm * c
+                    acc += c * qd[j]
+                w += qd[i] * acc
+                out[i] += tot * acc
             out[2 * N + b] += dk * w
             if k > 0:
                 out[N + n + k - 1] += f[b] * w
@@ -558,12 +560,42 @@ def forward_dynamics_fast(q, qd, tau_joint, n, ang, coef, nz_ij, nz_v, nz_blk, K
     the arrays it needs (the simulator's innermost call)."""
     N = q.shape[0]
     M, S = _mass_bias_fast(q, qd, n, ang, coef, nz_ij, nz_v, nz_blk)
-    r = np.empty(N)
-    for k in range(N):
-        r[k] = -S[k] - D[k] * qd[k] - K[k] * q[k]
+    for k in range(N):  # S becomes the right-hand side, then the solution, in place
+        S[k] = -S[k] - D[k] * qd[k] - K[k] * q[k]
     for k in range(n):
-        r[k] += tau_joint[k]
-    return cholesky_solve(M, r)
+        S[k] += tau_joint[k]
+    ok = _cholesky_solve_inplace(M, S)
+    return S, ok
+
+
+@njit(cache=True, nogil=True)
+def _cholesky_solve_inplace(M, b):
+    """Overwrite M by its Cholesky factor (lower triangle) and b by M⁻¹b; False if not SPD."""
+    N = M.shape[0]
+    for j in range(N):
+        s = M[j, j]
+        for k in range(j):
+            s -= M[j, k] * M[j, k]
+        if not (s > 0.0):
+            return False
+        d = np.sqrt(s)
+        M[j, j] = d
+        for i in range(j + 1, N):
+            t = M[i, j]
+            for k in range(j):
+                t -= M[i, k] * M[j, k]
+            M[i, j] = t / d
+    for i in range(N):
+        t = b[i]
+        for k in range(i):
+            t -= M[i, k] * b[k]
+        b[i] = t / M[i, i]
+    for i in range(N - 1, -1, -1):
+        t = b[i]
+        for k in range(i + 1, N):
+            t -= M[k, i] * b[k]
+        b[i] = t / M[i, i]
+    return True
 
 
 @njit(cache=True, nogil=True)
