@@ -309,7 +309,7 @@ def test_place_internal_poles_input(arm):
 def test_unknown_keyword_arguments(arm):
     with pytest.raises(TypeError, match="unexpected keyword argument 'Ts'"):
         composite_learning(arm, Ts=0.01, **kw())
-    with pytest.raises(TypeError, match=r"JointPD: unexpected keyword argument\(s\) \['k1'\]"):
+    with pytest.raises(TypeError, match="unexpected keyword argument 'k1'"):
         JointPD(arm, sample_period=0.001, kp=1.0, kd=1.0, k1=2.0)
 
 

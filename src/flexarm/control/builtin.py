@@ -275,10 +275,7 @@ class JointPD(BuiltinController):
         torque_limit: float = np.inf,
         name: str = "joint_pd",
         alpha=None,
-        **_unused,
     ) -> None:
-        if _unused:
-            raise TypeError(f"JointPD: unexpected keyword argument(s) {sorted(_unused)}")
         n = arm.n
         self.kp = v.gain_matrix("JointPD", "kp", kp, n, "N·m/rad")
         self.kd = v.gain_matrix("JointPD", "kd", kd, n, "N·m·s/rad")

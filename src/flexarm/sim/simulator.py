@@ -454,7 +454,6 @@ def _python_loop(
     if status == _loop.OK:
         x_fail = x.copy()  # the last state of a run that did not fail
     m = len(rows_x)
-    mu = len(rows_u)
     X = np.array(rows_x)
 
     def pad(rows):
@@ -466,7 +465,6 @@ def _python_loop(
         if arr.shape[0] < m:
             arr = np.vstack([arr, np.zeros((m - arr.shape[0], *arr.shape[1:]))])
         diags[key] = arr
-    _ = mu
     return _assemble(
         arm,
         C,
