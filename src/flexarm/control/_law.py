@@ -85,42 +85,6 @@ def mv(A, x, off=0):
 
 
 @njit(cache=True, nogil=True)
-def solve_small(A, b):
-    """Solve A x = b by Gaussian elimination with partial pivoting; (x, ok)."""
-    n = A.shape[0]
-    M = A.copy()
-    x = b.copy()
-    scale = 0.0
-    for i in range(n):
-        for j in range(n):
-            scale = max(scale, abs(M[i, j]))
-    if not (scale > 0.0 and np.isfinite(scale)):
-        return x, False
-    for c in range(n):
-        p = c
-        for r in range(c + 1, n):
-            if abs(M[r, c]) > abs(M[p, c]):
-                p = r
-        if abs(M[p, c]) <= 1e-13 * scale:
-            return x, False
-        if p != c:
-            for j in range(n):
-                M[c, j], M[p, j] = M[p, j], M[c, j]
-            x[c], x[p] = x[p], x[c]
-        for r in range(c + 1, n):
-            f = M[r, c] / M[c, c]
-            for j in range(c, n):
-                M[r, j] -= f * M[c, j]
-            x[r] -= f * x[c]
-    for c in range(n - 1, -1, -1):
-        acc = x[c]
-        for j in range(c + 1, n):
-            acc -= M[c, j] * x[j]
-        x[c] = acc / M[c, c]
-    return x, True
-
-
-@njit(cache=True, nogil=True)
 def saturate(u_ex, u_in, lim):
     """Clip u = u_ex + u_in to |u_i| <= lim, attributing the cut to u_ex; (u_ex, u)."""
     n = u_ex.shape[0]
@@ -278,7 +242,8 @@ def update(cd, ad, q, qd, yr, ydr, yddr, s):
             qdd0, _okm = kn.cholesky_solve(kn.mass_matrix(q, ad), r)
             est = qdd0[:n] + mv(cd.C, qdd0, n)
             vv = vv - est
-        u_ex, oks = solve_small(B, vv)
+        Binv, oks = inverse_small(B.copy())
+        u_ex = mv(Binv, vv)
         if not oks:
             return np.zeros(n), np.zeros(n), u_in, s_new, diag, 1
         u_ex, _u = saturate(u_ex, u_in, cd.torque_limit)
