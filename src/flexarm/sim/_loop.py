@@ -31,10 +31,10 @@ def _rhs(ad, dd, x, t, u_hold, kdel, kdeld, cont):
     n = ad.n
     q = x[:N]
     qd = x[N:]
-    fd = dist_eval(dd, t)
+    fd = dd.offset + dd.amplitude * np.sin(dd.omega * t + dd.phase)  # dist_eval, inline
     tau = np.empty(n)
     for i in range(n):
-        tau[i] = u_hold[i] + fd[i]
+        tau[i] = u_hold[i] + dd.mask[i] * fd
     if cont:
         for i in range(n):
             acc = 0.0
