@@ -86,3 +86,26 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config):
     path = os.environ.get("FLEXARM_FIGURES_JSON")
     if path:
         Path(path).write_text(json.dumps(_FIGURES, indent=2, sort_keys=True))
+
+
+@pytest.fixture(scope="module")
+def rigid2():
+    """A rigid 2-link arm (general, non-unit parameters): the plant is exactly Lagrangian
+    rigid-body dynamics, so controller tests can use it as a known plant."""
+    import flexarm
+    from flexarm import ArmParams, LinkParams
+
+    links = (
+        LinkParams(
+            length=0.7, flexural_rigidity=3.1, linear_density=0.42, hub_inertia=0.013, n_modes=0
+        ),
+        LinkParams(
+            length=0.45,
+            flexural_rigidity=3.1,
+            linear_density=0.42,
+            hub_mass=0.31,
+            hub_inertia=0.007,
+            n_modes=0,
+        ),
+    )
+    return flexarm.FlexibleArm(ArmParams(links, payload_mass=0.23, payload_inertia=0.002))

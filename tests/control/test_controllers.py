@@ -28,7 +28,6 @@ from flexarm.control import (
     grid_centers,
     place_internal_poles,
 )
-from flexarm.model import ArmParams, LinkParams
 
 ALPHA = (0.9, 0.81)
 #: the law is a few O(N³) solves on M (cond ~1e3 here) and sums of O(1) terms:
@@ -39,25 +38,6 @@ LAW_RTOL = 1e-10
 @pytest.fixture(scope="module")
 def arm():
     return flexarm.FlexibleArm(flexarm.paper_arm(n_modes=2, damping_ratio=0.02))
-
-
-@pytest.fixture(scope="module")
-def rigid2():
-    """A rigid 2-link arm (general, non-unit parameters)."""
-    links = (
-        LinkParams(
-            length=0.7, flexural_rigidity=3.1, linear_density=0.42, hub_inertia=0.013, n_modes=0
-        ),
-        LinkParams(
-            length=0.45,
-            flexural_rigidity=3.1,
-            linear_density=0.42,
-            hub_mass=0.31,
-            hub_inertia=0.007,
-            n_modes=0,
-        ),
-    )
-    return flexarm.FlexibleArm(ArmParams(links, payload_mass=0.23, payload_inertia=0.002))
 
 
 def literal_case1(arm, **kw):

@@ -23,7 +23,6 @@ import pytest
 
 import flexarm
 from flexarm.control import SinusoidalReference, no_observer, observer_control
-from flexarm.model import ArmParams, LinkParams
 from flexarm.sim import SinusoidalDisturbance, simulate
 
 ALPHA = (0.9, 0.81)
@@ -172,22 +171,6 @@ def test_no_observer_has_no_estimate(arm):
 
 
 # ------------------------------------------------ composed controller, closed loop
-@pytest.fixture(scope="module")
-def rigid2():
-    links = (
-        LinkParams(
-            length=0.7, flexural_rigidity=3.1, linear_density=0.42, hub_inertia=0.013, n_modes=0
-        ),
-        LinkParams(
-            length=0.45,
-            flexural_rigidity=3.1,
-            linear_density=0.42,
-            hub_mass=0.31,
-            hub_inertia=0.007,
-            n_modes=0,
-        ),
-    )
-    return flexarm.FlexibleArm(ArmParams(links, payload_mass=0.23, payload_inertia=0.002))
 
 
 def test_closed_loop_rejects_constant_disturbance(rigid2):

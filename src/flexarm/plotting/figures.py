@@ -229,6 +229,21 @@ def _finite(arrs: Iterable[np.ndarray]) -> np.ndarray:
     return np.concatenate(parts) if parts else np.zeros(0)
 
 
+def _axis_note(ax: Axes, text: str) -> None:
+    """A small italic note in the lower right corner of an axis."""
+    ax.text(
+        0.99,
+        0.03,
+        text,
+        transform=ax.transAxes,
+        ha="right",
+        va="bottom",
+        fontsize="small",
+        color="0.3",
+        style="italic",
+    )
+
+
 def _robust_ylim(ax: Axes, regular: list[np.ndarray], diverged: list[np.ndarray]) -> None:
     """Keep a diverged curve that blows up from squashing the others: clip it from view."""
     base = _finite(regular)
@@ -241,17 +256,7 @@ def _robust_ylim(ax: Axes, regular: list[np.ndarray], diverged: list[np.ndarray]
         span = max(abs(hi), 1e-12)
     if div.min() < lo - _CLIP_FACTOR * span or div.max() > hi + _CLIP_FACTOR * span:
         ax.set_ylim(lo - 0.6 * span, hi + 0.6 * span)
-        ax.text(
-            0.99,
-            0.03,
-            "diverged curve clipped",
-            transform=ax.transAxes,
-            ha="right",
-            va="bottom",
-            fontsize="small",
-            color="0.3",
-            style="italic",
-        )
+        _axis_note(ax, "diverged curve clipped")
 
 
 def _mark_divergence(axes: Iterable[Axes], series: list[_Series]) -> None:
@@ -384,17 +389,7 @@ def _clip_initial_transient(ax: Axes, t: np.ndarray, curves: list[np.ndarray]) -
     span = max(hi - lo, 1e-9 * max(1.0, abs(hi)))
     if full.min() < lo - 2 * span or full.max() > hi + 2 * span:
         ax.set_ylim(lo - 0.3 * span, hi + 0.3 * span)
-        ax.text(
-            0.99,
-            0.03,
-            "initial transient clipped",
-            transform=ax.transAxes,
-            ha="right",
-            va="bottom",
-            fontsize="small",
-            color="0.3",
-            style="italic",
-        )
+        _axis_note(ax, "initial transient clipped")
 
 
 def _disturbance_figure(series, n: int, span, title: str) -> Figure:
