@@ -22,7 +22,7 @@ from ..control import (
     place_internal_poles,
 )
 from ..errors import ParameterError
-from ..model import FlexibleArm, deluca_siciliano_arm, paper_arm
+from ..model import ArmParams, FlexibleArm, deluca_siciliano_arm, paper_arm
 from ..sim import SimulationResult, SinusoidalDisturbance, simulate
 from .scenario import RUNS, load_scenario
 
@@ -40,14 +40,68 @@ class Setup:
     disturbance: SinusoidalDisturbance
 
 
-def build_arm(cfg: dict) -> FlexibleArm:
+#: Per-link scenario keys (``arm.<key>``) and the LinkParams field each sets.
+LINK_KEYS = {
+    "length": "length",
+    "flexural_rigidity": "flexural_rigidity",
+    "link_mass": "mass",
+    "linear_density": "linear_density",
+    "hub_mass": "hub_mass",
+    "hub_inertia": "hub_inertia",
+    "joint_damping": "joint_damping",
+    "damping_ratio": "damping_ratio",
+    "n_modes": "n_modes",
+}
+
+
+def _per_link(key: str, value, n: int) -> list:
+    if not isinstance(value, list):
+        return [value] * n
+    if len(value) != n:
+        raise ParameterError(
+            f"scenario key arm.{key}: expected {n} entries (one per link), got {len(value)}"
+        )
+    return value
+
+
+def arm_params(cfg: dict) -> ArmParams:
+    """The scenario's ArmParams: the preset, then every ``arm.*`` key that is set.
+
+    Unset keys (None) keep the preset's values, so a scenario that sets none of them gives
+    exactly the preset.  Changing ``length`` keeps each link's linear density (the same
+    beam, cut longer) unless ``link_mass`` or ``linear_density`` is set too.
+    """
     a = cfg["arm"]
     if a["preset"] not in PRESETS:
         raise ParameterError(f"unknown arm.preset {a['preset']!r}; valid: {', '.join(PRESETS)}")
-    params = PRESETS[a["preset"]](
-        n_modes=a["n_modes"], damping_ratio=a["damping_ratio"], gravity=a["gravity"]
-    )
-    return FlexibleArm(params, inertia=a["inertia"])
+    scalar = {k: a[k] for k in ("n_modes", "damping_ratio") if not isinstance(a[k], list)}
+    params = PRESETS[a["preset"]](gravity=a["gravity"], **scalar)
+    n = params.n_links
+    per_link = {
+        field: _per_link(key, a[key], n)
+        for key, field in LINK_KEYS.items()
+        if a.get(key) is not None and not (key in scalar)
+    }
+    if per_link:
+        links = []
+        for i, link in enumerate(params.links):
+            new = {field: vals[i] for field, vals in per_link.items()}
+            if "mass" in new and "linear_density" not in new:
+                new["linear_density"] = None
+            elif "linear_density" in new and "mass" not in new:
+                new["mass"] = None
+            elif "length" in new and "mass" not in new:
+                new["mass"] = None  # keep the linear density
+            links.append(dataclasses.replace(link, **new))
+        params = dataclasses.replace(params, links=tuple(links))
+    arm_level = {k: a[k] for k in ("payload_mass", "payload_inertia") if a.get(k) is not None}
+    if arm_level:
+        params = dataclasses.replace(params, **arm_level)
+    return params
+
+
+def build_arm(cfg: dict) -> FlexibleArm:
+    return FlexibleArm(arm_params(cfg), inertia=cfg["arm"]["inertia"])
 
 
 def build_internal(cfg: dict, arm: FlexibleArm) -> InternalGains | None:

@@ -35,10 +35,21 @@ SCHEMA: dict[str, Any] = {
     "seed": 0,  # no randomness in the built-in scenarios; recorded for reproducibility
     "arm": {
         "preset": "paper",  # paper | deluca_siciliano
-        "n_modes": 2,  # modes per link (paper: k_delta is 2x4)
-        "damping_ratio": 0.0,  # modal damping ratio zeta (spec §1: 0 and 0.02)
+        "n_modes": 2,  # modes per link (paper: k_delta is 2x4); or a list, one per link
+        "damping_ratio": 0.0,  # modal damping ratio zeta (spec §1: 0 and 0.02); or per link
         "inertia": "first_order",  # first_order (ref. [24]) | full
         "gravity": 0.0,  # m/s^2; the paper's arm is horizontal
+        # The preset's own values unless set (None = keep the preset's value).  Per-link
+        # keys take a list (link 1 first) or a scalar that applies to every link.
+        "payload_mass": None,  # kg, m_p
+        "payload_inertia": None,  # kg m^2, J_p
+        "length": None,  # m, per link; the link keeps its linear density (mass ∝ length)
+        "flexural_rigidity": None,  # N m^2, EI per link
+        "link_mass": None,  # kg, per link
+        "linear_density": None,  # kg/m, per link (give link_mass or this, or both consistent)
+        "hub_mass": None,  # kg, per joint (hub at the root of each link)
+        "hub_inertia": None,  # kg m^2, per joint
+        "joint_damping": None,  # N m s/rad, per joint (diagonal of D1)
     },
     "sim": {
         "t_final": 10.0,  # s
@@ -90,6 +101,42 @@ SCHEMA: dict[str, Any] = {
 }
 
 RUNS = {1: ("composite", "error"), 2: ("observer", "no_observer")}
+
+#: Arm keys that map onto ArmParams / LinkParams fields: "arm" = one number for the arm,
+#: "link" = a number or a list of numbers (one per link), "link_int" = the same with integers.
+#: Their values (signs, ranges) are checked by ArmParams / LinkParams when the arm is built.
+ARM_FIELDS = {
+    "arm.payload_mass": "arm",
+    "arm.payload_inertia": "arm",
+    "arm.length": "link",
+    "arm.flexural_rigidity": "link",
+    "arm.link_mass": "link",
+    "arm.linear_density": "link",
+    "arm.hub_mass": "link",
+    "arm.hub_inertia": "link",
+    "arm.joint_damping": "link",
+    "arm.damping_ratio": "link",
+    "arm.n_modes": "link_int",
+}
+
+
+def _is_number(x, integer: bool = False) -> bool:
+    if isinstance(x, bool) or not isinstance(x, int | float):
+        return False
+    return not integer or isinstance(x, int)
+
+
+def _coerce_arm(value, path: str):
+    kind = ARM_FIELDS[path]
+    integer = kind == "link_int"
+    what = "an integer" if integer else "a number"
+    if _is_number(value, integer):
+        return value
+    if kind != "arm" and isinstance(value, list) and value:
+        if all(_is_number(x, integer) for x in value):
+            return value
+    per_link = "" if kind == "arm" else " or a non-empty list of them (one per link)"
+    raise ParameterError(f"scenario key {path} must be {what}{per_link}, got {value!r}")
 
 
 def _merge(base: dict, new: dict, schema: dict, where: str) -> None:
@@ -156,6 +203,8 @@ def _coerce(value, default, path):
                 raise ParameterError(
                     f"scenario key {path}: cannot parse {value!r} as a TOML value"
                 ) from None
+    if path in ARM_FIELDS:
+        return _coerce_arm(value, path)
     if isinstance(default, bool):
         if not isinstance(value, bool):
             raise ParameterError(f"scenario key {path} must be true or false, got {value!r}")
@@ -236,7 +285,7 @@ def dump_toml(cfg: dict) -> str:
 
     def emit(d, prefix):
         for k, v in d.items():
-            if not isinstance(v, dict) and k != "source":
+            if not isinstance(v, dict) and k != "source" and v is not None:
                 lines.append(f"{k} = {fmt(v)}")
         for k, v in d.items():
             if isinstance(v, dict):
