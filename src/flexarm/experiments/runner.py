@@ -80,7 +80,7 @@ def arm_params(cfg: dict) -> ArmParams:
     per_link = {
         field: _per_link(key, a[key], n)
         for key, field in LINK_KEYS.items()
-        if a.get(key) is not None and not (key in scalar)
+        if a.get(key) is not None and key not in scalar
     }
     if per_link:
         links = []
