@@ -1,0 +1,432 @@
+"""Sweep files: a scenario, fixed overrides, a full-factorial grid and random draws.
+
+A sweep file is TOML (see ``docs/sweeps.md``)::
+
+    scenario = "feasible-case1"      # built-in name or path (relative to the sweep file)
+    runs = ["composite", "error"]    # optional subset of the scenario's runs
+    seed = 7                         # root seed (integer >= 0)
+    samples = 64                     # random draws per grid point (1 without [random])
+    [set]                            # fixed scenario overrides, like --set
+    [grid]                           # full factorial: lists, {linspace=[a,b,n]}, {logspace=[a,b,n]}
+    [random]                         # {uniform|normal|lognormal|loguniform = [p1, p2]}, {choice=[...]}
+    [metrics]
+    window = [2.0, 10.0]             # s; default [min(2 s, T), T]
+
+Sample ``i`` is grid point ``g = i // samples`` and draw ``s = i % samples``.  The value of
+random key ``k`` in draw ``s`` comes from its own generator,
+``numpy.random.default_rng(SeedSequence(seed, spawn_key=(s, crc32(k))))``, so a sample
+replays alone from (seed, index), every grid point sees the same draws (common random
+numbers: a map compares designs on the same plants), and adding a key leaves the other
+keys' draws unchanged.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import json
+import math
+import zlib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+try:  # Python 3.11+
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover
+    import tomli as tomllib
+
+from .._validation import unknown_key_message
+from ..errors import ParameterError
+from ..experiments.scenario import (
+    RUNS,
+    builtin_names,
+    dump_toml,
+    load_scenario,
+    resolve_key,
+    set_path,
+)
+
+TOP_KEYS = {
+    "scenario": "",
+    "title": "",
+    "description": "",
+    "runs": [],
+    "seed": 0,
+    "samples": 1,
+    "chunk_size": 0,
+    "set": {},
+    "grid": {},
+    "random": {},
+    "metrics": {},
+}
+METRIC_KEYS = {"window": []}
+DISTRIBUTIONS = {
+    "uniform": "[low, high], low < high",
+    "normal": "[mean, std], std >= 0",
+    "lognormal": "[mu, sigma] of log(x), sigma >= 0",
+    "loguniform": "[low, high], 0 < low < high",
+    "choice": "[value, ...], non-empty",
+}
+GRIDS = {"linspace": "[start, stop, n]", "logspace": "[start_exponent, stop_exponent, n]"}
+
+
+def _err(where: str, msg: str) -> ParameterError:
+    return ParameterError(f"sweep {where}: {msg}")
+
+
+def _num(x) -> bool:
+    return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+
+
+@dataclass(frozen=True)
+class Distribution:
+    kind: str
+    params: tuple
+
+    def draw(self, rng: np.random.Generator):
+        p = self.params
+        if self.kind == "uniform":
+            return float(rng.uniform(p[0], p[1]))
+        if self.kind == "normal":
+            return float(rng.normal(p[0], p[1]))
+        if self.kind == "lognormal":
+            return float(rng.lognormal(p[0], p[1]))
+        if self.kind == "loguniform":
+            return float(math.exp(rng.uniform(math.log(p[0]), math.log(p[1]))))
+        return p[int(rng.integers(len(p)))]  # choice
+
+    def describe(self) -> str:
+        return f"{self.kind}{list(self.params)}"
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """A validated sweep: what to run and how to expand it into samples."""
+
+    scenario: str
+    cfg: dict  # the resolved base scenario (with [set] applied): workers need no files
+    runs: tuple[str, ...]
+    seed: int
+    samples: int
+    set: dict
+    grid: dict  # dotted key -> tuple of values
+    random: dict  # dotted key -> Distribution
+    window: tuple[float, float] | None
+    chunk_size: int = 0
+    title: str = ""
+    description: str = ""
+    source: str = ""
+
+    # -- expansion -------------------------------------------------------------------
+    @property
+    def n_grid(self) -> int:
+        return math.prod(len(v) for v in self.grid.values()) if self.grid else 1
+
+    @property
+    def n_samples(self) -> int:
+        return self.n_grid * self.samples
+
+    @property
+    def keys(self) -> list[str]:
+        return list(self.grid) + list(self.random)
+
+    def grid_point(self, g: int) -> dict:
+        out = {}
+        for key in reversed(self.grid):  # the last key varies fastest (itertools.product)
+            vals = self.grid[key]
+            g, j = divmod(g, len(vals))
+            out[key] = vals[j]
+        return {k: out[k] for k in self.grid}
+
+    def draw(self, s: int) -> dict:
+        out = {}
+        for key, dist in self.random.items():
+            ss = np.random.SeedSequence(self.seed, spawn_key=(s, zlib.crc32(key.encode())))
+            out[key] = dist.draw(np.random.default_rng(ss))
+        return out
+
+    def sample(self, i: int) -> dict:
+        """The swept values of sample ``i`` (grid point, then draw), from (seed, i) alone."""
+        if not (isinstance(i, int) and 0 <= i < self.n_samples):
+            raise ParameterError(
+                f"sweep sample index must be an integer in [0, {self.n_samples}), got {i!r}"
+            )
+        g, s = divmod(i, self.samples)
+        return {**self.grid_point(g), **self.draw(s)}
+
+    def table(self) -> list[dict]:
+        """Every sample: index, grid point, draw and the swept values (the expanded table)."""
+        draws = [self.draw(s) for s in range(self.samples)]
+        rows = []
+        for g in range(self.n_grid):
+            gp = self.grid_point(g)
+            for s in range(self.samples):
+                rows.append(
+                    {"sample": g * self.samples + s, "grid_point": g, "draw": s, **gp, **draws[s]}
+                )
+        return rows
+
+    def sample_cfg(self, i: int | None = None, values: dict | None = None) -> dict:
+        """The scenario dict of sample ``i`` (or of the given swept values)."""
+        cfg = copy.deepcopy(self.cfg)
+        for key, val in (self.sample(i) if values is None else values).items():
+            set_path(cfg, key, val)
+        return cfg
+
+    def window_for(self, t_final: float) -> tuple[float, float]:
+        if self.window is None:
+            return (min(2.0, t_final), t_final)
+        return self.window
+
+    # -- rendering -------------------------------------------------------------------
+    def to_toml(self) -> str:
+        """The resolved sweep file (the base scenario inlined under [scenario_cfg])."""
+
+        def fmt(v):
+            return dump_toml({"v": v}).split("=", 1)[1].strip()
+
+        lines = [f"scenario = {fmt(self.scenario)}"]
+        if self.title:
+            lines.append(f"title = {fmt(self.title)}")
+        if self.description:
+            lines.append(f"description = {fmt(self.description)}")
+        lines += [
+            f"runs = {fmt(list(self.runs))}",
+            f"seed = {self.seed}",
+            f"samples = {self.samples}",
+        ]
+        if self.chunk_size:
+            lines.append(f"chunk_size = {self.chunk_size}")
+        lines.append("\n[set]")
+        lines += [f'"{k}" = {fmt(v)}' for k, v in self.set.items()]
+        lines.append("\n[grid]")
+        lines += [f'"{k}" = {fmt(list(v))}' for k, v in self.grid.items()]
+        lines.append("\n[random]")
+        lines += [f'"{k}" = {{ {d.kind} = {fmt(list(d.params))} }}' for k, d in self.random.items()]
+        lines.append("\n[metrics]")
+        if self.window is not None:
+            lines.append(f"window = {fmt(list(self.window))}")
+        return "\n".join(lines) + "\n"
+
+    def digest(self) -> str:
+        """A hash of everything that decides the results (for --resume)."""
+        blob = json.dumps(
+            [self.to_toml(), dump_toml(self.cfg)], sort_keys=True, default=str
+        ).encode()
+        return hashlib.sha256(blob).hexdigest()[:16]
+
+
+# -- parsing -------------------------------------------------------------------------
+def _scenario_key(key: str, where: str) -> str:
+    try:
+        return resolve_key(key)
+    except ParameterError as exc:
+        raise _err(where, f"{key!r} is not a scenario key: {exc}") from None
+
+
+def _check_value(cfg: dict, key: str, value, where: str) -> None:
+    try:
+        set_path(copy.deepcopy(cfg), key, value)
+    except (ParameterError, TypeError) as exc:
+        raise _err(where, str(exc)) from None
+
+
+def _grid_values(key: str, spec, where: str) -> tuple:
+    if isinstance(spec, list):
+        if not spec:
+            raise _err(where, f"grid {key}: an empty list of values")
+        return tuple(spec)
+    if isinstance(spec, dict):
+        if len(spec) != 1 or next(iter(spec)) not in GRIDS:
+            raise _err(
+                where,
+                f"grid {key}: expected a list of values or one of "
+                + ", ".join(f"{{{k} = {v}}}" for k, v in GRIDS.items())
+                + f", got {spec!r}",
+            )
+        kind, p = next(iter(spec.items()))
+        if not (isinstance(p, list) and len(p) == 3 and _num(p[0]) and _num(p[1])):
+            raise _err(where, f"grid {key}: {kind} needs {GRIDS[kind]}, got {p!r}")
+        if not (isinstance(p[2], int) and not isinstance(p[2], bool) and p[2] >= 1):
+            raise _err(where, f"grid {key}: {kind} n must be an integer >= 1, got {p[2]!r}")
+        fn = np.linspace if kind == "linspace" else np.logspace
+        return tuple(float(x) for x in fn(p[0], p[1], p[2]))
+    raise _err(where, f"grid {key}: expected a list or a table, got {spec!r}")
+
+
+def _distribution(key: str, spec, where: str) -> Distribution:
+    if not (isinstance(spec, dict) and len(spec) == 1 and next(iter(spec)) in DISTRIBUTIONS):
+        names = ", ".join(DISTRIBUTIONS)
+        if isinstance(spec, dict) and len(spec) == 1:
+            from .._validation import nearest
+
+            near = nearest(next(iter(spec)), list(DISTRIBUTIONS))
+            hint = f"; did you mean {near!r}?" if near else ""
+            raise _err(
+                where, f"random {key}: unknown distribution {next(iter(spec))!r}{hint} ({names})"
+            )
+        raise _err(where, f"random {key}: expected a table {{distribution = [...]}} ({names})")
+    kind, p = next(iter(spec.items()))
+    want = DISTRIBUTIONS[kind]
+    if kind == "choice":
+        if not (isinstance(p, list) and p):
+            raise _err(where, f"random {key}: choice needs {want}, got {p!r}")
+        return Distribution(kind, tuple(p))
+    if not (isinstance(p, list) and len(p) == 2 and all(_num(x) for x in p)):
+        raise _err(where, f"random {key}: {kind} needs {want} (finite numbers), got {p!r}")
+    a, b = float(p[0]), float(p[1])
+    if kind in ("uniform", "loguniform") and not a < b:
+        raise _err(where, f"random {key}: {kind} needs low < high, got low = {a}, high = {b}")
+    if kind == "loguniform" and a <= 0:
+        raise _err(where, f"random {key}: loguniform needs 0 < low, got low = {a}")
+    if kind in ("normal", "lognormal") and b < 0:
+        what = "std" if kind == "normal" else "sigma"
+        raise _err(where, f"random {key}: {kind} {what} must be >= 0, got {b}")
+    return Distribution(kind, (a, b))
+
+
+def parse_sweep(
+    data: dict,
+    *,
+    source: str = "<dict>",
+    base_dir: Path | None = None,
+    overrides: dict | None = None,
+) -> SweepSpec:
+    """Validate a parsed sweep file (a dict as TOML gives it) into a :class:`SweepSpec`."""
+    where = source
+    for key in data:
+        if key not in TOP_KEYS:
+            raise _err(where, unknown_key_message(key, TOP_KEYS, "sweep file"))
+    for key in ("set", "grid", "random", "metrics"):
+        if not isinstance(data.get(key, {}), dict):
+            raise _err(where, f"[{key}] must be a table, got {data[key]!r}")
+    scenario = data.get("scenario")
+    if not isinstance(scenario, str) or not scenario:
+        raise _err(where, "'scenario' (a built-in name or the path of a .toml file) is required")
+    if scenario not in builtin_names() and base_dir is not None:
+        p = Path(scenario)
+        if not p.is_absolute() and (base_dir / p).is_file():
+            scenario = str(base_dir / p)
+    seed = data.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise _err(where, f"seed must be an integer >= 0, got {seed!r}")
+    raw_set = {**data.get("set", {}), **(overrides or {})}
+    sets = {_scenario_key(k, where + " [set]"): v for k, v in raw_set.items()}
+    try:
+        cfg = load_scenario(scenario, sets)
+    except ParameterError as exc:
+        raise _err(where, str(exc)) from None
+    all_runs = RUNS[cfg["case"]]
+    runs = data.get("runs", []) or list(all_runs)
+    if not (isinstance(runs, list) and all(isinstance(r, str) for r in runs)):
+        raise _err(where, f"runs must be a list of run names, got {runs!r}")
+    for r in runs:
+        if r not in all_runs:
+            raise _err(where, unknown_key_message(r, dict.fromkeys(all_runs), "run"))
+    if len(set(runs)) != len(runs):
+        raise _err(where, f"runs lists a run twice: {runs!r}")
+    grid: dict[str, tuple] = {}
+    for k, spec in data.get("grid", {}).items():
+        key = _scenario_key(k, where + " [grid]")
+        if key in sets or key in grid:
+            raise _err(where, f"grid key {key} is also set elsewhere in the file")
+        vals = _grid_values(key, spec, where)
+        for v in vals:
+            _check_value(cfg, key, v, where + " [grid]")
+        grid[key] = vals
+    random: dict[str, Distribution] = {}
+    for k, spec in data.get("random", {}).items():
+        key = _scenario_key(k, where + " [random]")
+        if key in sets or key in grid or key in random:
+            raise _err(where, f"random key {key} is also set or gridded elsewhere in the file")
+        dist = _distribution(key, spec, where)
+        probes = dist.params if dist.kind == "choice" else (dist.params[0],)
+        for v in probes:
+            _check_value(cfg, key, v, where + " [random]")
+        random[key] = dist
+    if "samples" not in data and random:
+        raise _err(where, "'samples' (random draws per grid point) is required with [random]")
+    samples = data.get("samples", 1)
+    if isinstance(samples, bool) or not isinstance(samples, int) or samples <= 0:
+        raise _err(where, f"samples must be an integer >= 1, got {samples!r}")
+    if samples > 1 and not random:
+        raise _err(where, f"samples = {samples} repeats identical runs: add a [random] table")
+    chunk = data.get("chunk_size", 0)
+    if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 0:
+        raise _err(where, f"chunk_size must be an integer >= 0 (0 = automatic), got {chunk!r}")
+    metrics = data.get("metrics", {})
+    for k in metrics:
+        if k not in METRIC_KEYS:
+            raise _err(where, unknown_key_message(k, METRIC_KEYS, "[metrics]"))
+    window = metrics.get("window")
+    if window is not None:
+        if not (isinstance(window, list) and len(window) == 2 and all(_num(x) for x in window)):
+            raise _err(where, f"metrics.window must be [t0, t1] in s, got {window!r}")
+        if not 0.0 <= window[0] < window[1]:
+            raise _err(where, f"metrics.window needs 0 <= t0 < t1 (s), got {window!r}")
+        window = (float(window[0]), float(window[1]))
+    for text in ("title", "description"):
+        if not isinstance(data.get(text, ""), str):
+            raise _err(where, f"{text} must be a string")
+    return SweepSpec(
+        scenario=str(scenario),
+        cfg=cfg,
+        runs=tuple(runs),
+        seed=seed,
+        samples=samples,
+        set=sets,
+        grid=grid,
+        random=random,
+        window=window,
+        chunk_size=chunk,
+        title=data.get("title", ""),
+        description=data.get("description", ""),
+        source=source,
+    )
+
+
+def builtin_studies() -> list[str]:
+    from importlib import resources
+
+    folder = resources.files("flexarm") / "sweep" / "studies"
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+def load_sweep(spec: str | Path | dict | SweepSpec, overrides: dict | None = None) -> SweepSpec:
+    """A :class:`SweepSpec` from a file path, a built-in study name, a dict or a spec."""
+    if isinstance(spec, SweepSpec):
+        if overrides:
+            raise ParameterError("sweep overrides need a file or a dict, not a SweepSpec")
+        return spec
+    if isinstance(spec, dict):
+        return parse_sweep(spec, overrides=overrides)
+    name = str(spec)
+    path = Path(name)
+    if name in builtin_studies():
+        from importlib import resources
+
+        text = (resources.files("flexarm") / "sweep" / "studies" / f"{name}.toml").read_text(
+            encoding="utf-8"
+        )
+        source, base = f"builtin:{name}", None
+    elif path.is_file():
+        text, source, base = path.read_text(encoding="utf-8"), str(path), path.parent
+    else:
+        raise ParameterError(
+            f"sweep file {name!r} not found (built-in studies: {', '.join(builtin_studies())})"
+        )
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ParameterError(f"sweep {source}: invalid TOML: {exc}") from None
+    return parse_sweep(data, source=source, base_dir=base, overrides=overrides)
+
+
+def value_text(v: Any) -> str | float:
+    """A table value for CSV / NetCDF: numbers as floats, anything else as TOML text."""
+    if _num(v):
+        return float(v)
+    return dump_toml({"v": v}).split("=", 1)[1].strip()
