@@ -89,6 +89,46 @@ def _cmd_analyze(args) -> int:
     return 0
 
 
+def _cmd_sweep(args) -> int:
+    import signal
+
+    from .sweep import run_sweep
+
+    def _term(signum, frame):  # SIGTERM: stop like Ctrl-C; finished chunks are on disk
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, _term)
+    if args.workers is not None and args.workers < 1:
+        raise _UsageError(f"--workers must be an integer >= 1, got {args.workers}")
+    out = Path(args.out) if args.out else Path("results") / Path(args.file).stem
+    try:
+        ds = run_sweep(
+            args.file,
+            out=out,
+            workers=args.workers,
+            scheduler=args.scheduler,
+            resume=args.resume,
+            overwrite=args.overwrite,
+            progress=not args.no_progress,
+            chunk_size=args.chunk_size,
+            overrides=_overrides(args.set),
+        )
+    except KeyboardInterrupt:
+        print(
+            f"flexarm: interrupted; finish with: flexarm sweep {args.file} --out {out} --resume",
+            file=sys.stderr,
+        )
+        return 1
+    st = ds["status"].values
+    print(
+        f"{ds.sizes['sample']} samples x {ds.sizes['run']} runs: "
+        + ", ".join(f"{(st == s).sum()} {s}" for s in ("ok", "diverged", "invalid", "error"))
+        + f" ({ds.attrs['_wall_s']:.1f} s)"
+    )
+    print(f"report: {out / 'report.md'}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(
         prog="flexarm",
@@ -121,6 +161,25 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", default="results", help="output folder (default ./results)")
     s.add_argument("--no-progress", action="store_true")
     s.set_defaults(func=_cmd_reproduce)
+    s = sub.add_parser(
+        "sweep",
+        help="Monte Carlo / design sweep from a sweep file: samples.csv, sweep.nc, report.md",
+        epilog="Sweep files: see docs/sweeps.md; built-in studies: `flexarm reproduce --studies`.",
+    )
+    s.add_argument("file", help="sweep file (TOML) or a built-in study name")
+    s.add_argument("--out", help="output folder (default ./results/<file stem>)")
+    s.add_argument("--workers", type=int, help="local threads (default: all cores)")
+    s.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="run on Dask: 'local' (a 2-worker LocalCluster) or a scheduler address tcp://host:port",
+    )
+    s.add_argument("--resume", action="store_true", help="run only what --out does not hold yet")
+    s.add_argument("--overwrite", action="store_true", help="discard what --out holds")
+    s.add_argument("--chunk-size", type=int, help="samples per chunk (default: automatic)")
+    s.add_argument("--set", action="append", metavar="KEY=VALUE", help="fixed scenario override")
+    s.add_argument("--no-progress", action="store_true")
+    s.set_defaults(func=_cmd_sweep)
     s = sub.add_parser(
         "analyze", help="linearised sampled-data analysis of a scenario", epilog=EPILOG
     )

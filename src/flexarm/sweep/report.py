@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 
 import numpy as np
 
@@ -70,7 +71,10 @@ def claim_summary(ds) -> dict | None:
     for j, col in enumerate([*cols, all_v]):
         dec = col != UNDECIDED
         k, n = int((col == HOLDS).sum()), int(dec.sum())
-        r = ratio[:, j] if j < len(cols) else np.nanmax(ratio, axis=1) if ratio.size else ratio
+        if j < len(cols):
+            r = ratio[:, j]
+        else:  # every output: the worst ratio, where all are known
+            r = np.where(np.isfinite(ratio).all(axis=1), ratio.max(axis=1), np.nan)
         r = r[np.isfinite(r)]
         out["outputs"].append(
             {
@@ -109,9 +113,14 @@ def _grid_axis(spec: SweepSpec, key: str):
 
 
 def _per_grid_point(spec: SweepSpec, arr: np.ndarray, fn) -> np.ndarray:
-    """Aggregate (sample, ...) into (grid point, ...) over the draws with ``fn``."""
+    """Aggregate (sample, ...) into (grid point, ...) over the draws with ``fn``.
+
+    A grid point whose draws all failed gives NaN (numpy's all-NaN warning is expected).
+    """
     g = arr.reshape(spec.n_grid, spec.samples, *arr.shape[1:])
-    return fn(g)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return fn(g)
 
 
 def _log_ratio_norm(ratio):
