@@ -145,7 +145,7 @@ def test_bad_sweep_files_get_named_errors(change, match):
 def test_samples_is_needed_with_random_and_useless_without():
     data = small_spec()
     del data["samples"]
-    with pytest.raises(ParameterError, match="'samples'.*is required with"):
+    with pytest.raises(ParameterError, match=r"'samples'.*is required with"):
         parse_sweep(data)
     with pytest.raises(ParameterError, match="repeats identical runs"):
         parse_sweep({"scenario": "feasible-case1", "samples": 4})
