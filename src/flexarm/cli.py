@@ -65,10 +65,14 @@ def _cmd_run(args) -> int:
 def _cmd_reproduce(args) -> int:
     from .workflows import reproduce
 
-    res = reproduce(Path(args.out), progress=not args.no_progress)
+    res = reproduce(
+        Path(args.out), progress=not args.no_progress, studies=args.studies, quick=args.quick
+    )
     print(f"report: {res['report']}  ({res['wall_s']:.1f} s)")
     for name, o in res["outcomes"].items():
         print(f"  {name:18s} {o['summary']['verdict']}")
+    if res.get("studies"):
+        print(f"studies: {res['studies']['report']}")
     return 0
 
 
@@ -160,6 +164,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     s.add_argument("--out", default="results", help="output folder (default ./results)")
     s.add_argument("--no-progress", action="store_true")
+    s.add_argument(
+        "--studies",
+        action="store_true",
+        help="also run the built-in sweep studies (claims under uncertainty, design maps)",
+    )
+    s.add_argument(
+        "--quick", action="store_true", help="with --studies: at most 12 draws per grid point"
+    )
     s.set_defaults(func=_cmd_reproduce)
     s = sub.add_parser(
         "sweep",

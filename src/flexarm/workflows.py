@@ -152,8 +152,16 @@ def reproduce(
     names: list[str] | None = None,
     progress: bool = True,
     analysis_points: int = ANALYSIS_POINTS,
+    studies: bool = False,
+    quick: bool = False,
+    workers: int | None = None,
 ) -> dict:
-    """Run every built-in scenario; write figures, metrics, report.md under ``out``."""
+    """Run every built-in scenario; write figures, metrics, report.md under ``out``.
+
+    ``studies=True`` also runs the built-in sweep studies into ``out/studies`` (claims
+    under uncertainty, design maps; ``quick`` caps their random draws) and links their
+    report from report.md.
+    """
     names = names or builtin_names()
     out = Path(out)
     outcomes = {}
@@ -180,6 +188,17 @@ def reproduce(
         version=__version__, summary="\n".join(rows), findings=findings_text(outcomes)
     )
     report += "\n" + "\n".join(o["section"] for o in outcomes.values())
+    study_res = None
+    if studies:
+        from .sweep.studies import run_studies
+
+        study_res = run_studies(out / "studies", quick=quick, workers=workers, progress=progress)
+        table = study_res["report"].read_text(encoding="utf-8").split("\n| study", 1)[1]
+        report += (
+            "\n## Built-in studies: the claims under uncertainty and across the design space\n\n"
+            "Details, figures and data: [studies/report.md](studies/report.md).\n\n| study" + table
+        )
+        wall = time.perf_counter() - t0
     report += f"\n---\nWall time of this `reproduce`: {wall:.1f} s.\n"
     write_text(out / "report.md", report)
     write_text(
@@ -196,4 +215,4 @@ def reproduce(
             indent=2,
         ),
     )
-    return {"outcomes": outcomes, "wall_s": wall, "report": out / "report.md"}
+    return {"outcomes": outcomes, "wall_s": wall, "report": out / "report.md", "studies": study_res}

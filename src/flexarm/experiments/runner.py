@@ -125,8 +125,10 @@ def build_internal(cfg: dict, arm: FlexibleArm) -> InternalGains | None:
     )
 
 
-def build(cfg: dict) -> Setup:
-    arm = build_arm(cfg)
+def build(cfg: dict, arm: FlexibleArm | None = None) -> Setup:
+    """The scenario's arm, controllers and signals; ``arm`` reuses an arm built already
+    (it must be ``build_arm(cfg)``'s, e.g. from a cache keyed by ``arm_params(cfg)``)."""
+    arm = build_arm(cfg) if arm is None else arm
     n = arm.n
     c = cfg["controller"]
     common = dict(

@@ -16,6 +16,7 @@ import io
 import json
 import math
 import shutil
+import threading
 import time
 import traceback
 from concurrent.futures import ThreadPoolExecutor
@@ -56,11 +57,36 @@ def _failed(spec: SweepSpec, i: int, status: str, message: str, n: int) -> list[
     ]
 
 
+_ARMS: dict = {}
+_ARMS_LOCK = threading.Lock()
+_ARMS_MAX = 16
+
+
+def _arm(cfg: dict):
+    """The sample's FlexibleArm, reused while samples share the arm (design maps).
+
+    A FlexibleArm is immutable once built, so sharing it between loops and threads gives
+    the results of a fresh build.
+    """
+    from ..model import FlexibleArm
+
+    key = (arm_params(cfg), cfg["arm"]["inertia"])
+    with _ARMS_LOCK:
+        arm = _ARMS.get(key)
+    if arm is None:
+        arm = FlexibleArm(key[0], inertia=key[1])
+        with _ARMS_LOCK:
+            if len(_ARMS) >= _ARMS_MAX:
+                _ARMS.pop(next(iter(_ARMS)))
+            _ARMS[key] = arm
+    return arm
+
+
 def _build_sample(spec: SweepSpec, i: int):
     """(setup, None) or (None, (status, message)) for sample ``i``."""
     try:
         cfg = spec.sample_cfg(i)
-        return build(cfg), None
+        return build(cfg, arm=_arm(cfg)), None
     except (ParameterError, TypeError, ValueError) as exc:
         return None, ("invalid", f"{type(exc).__name__}: {exc}")
     except Exception as exc:
