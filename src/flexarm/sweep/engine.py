@@ -245,6 +245,13 @@ def evaluate_samples(spec: SweepSpec, indices, workers: int = 1) -> list[dict]:
     return records
 
 
+def timed_chunk(spec: SweepSpec, indices, workers: int = 1) -> tuple[list[dict], float]:
+    """``evaluate_samples`` and the seconds it took where it ran (for the overhead share)."""
+    t = time.perf_counter()
+    recs = evaluate_samples(spec, indices, workers)
+    return recs, time.perf_counter() - t
+
+
 def _short(exc: BaseException) -> str:
     tb = traceback.extract_tb(exc.__traceback__)
     where = f" at {tb[-1].filename}:{tb[-1].lineno}" if tb else ""
@@ -412,8 +419,10 @@ def run_sweep(
     else:
         chunk_dir, done = None, {}
     missing = [i for i in range(spec.n_samples) if i not in done]
-    t0 = time.perf_counter()
+    t_start = time.perf_counter()
     executor = _executor(scheduler, n_workers)
+    t0 = time.perf_counter()
+    busy = 0.0
     try:
         size = (
             chunk_size
@@ -425,7 +434,8 @@ def run_sweep(
         failures = sum(1 for recs in done.values() for r in recs if r["status"] != "ok")
         written = 0
         lost: list[str] = []
-        for (a, b), recs in executor.map(spec, chunks, lost):
+        for (a, b), (recs, secs) in executor.map(spec, chunks, lost):
+            busy += secs
             if chunk_dir is not None:
                 _write_chunk(chunk_dir, spec.digest(), a, b, recs)
             for r in recs:
@@ -453,6 +463,10 @@ def run_sweep(
     from .results import to_dataset, write_outputs
 
     ds = to_dataset(spec, done, wall_s=wall, scheduler=executor.label)
+    ds.attrs["_startup_s"] = t0 - t_start
+    ds.attrs["_busy_s"] = busy  # seconds spent inside chunks, summed over workers
+    ds.attrs["_n_workers"] = executor.n_workers
+    ds.attrs["_n_chunks"] = len(chunks)
     if out is not None:
         write_outputs(out, spec, ds, report=report)
     return ds
@@ -477,12 +491,12 @@ class _Local:
     def map(self, spec, chunks, lost):
         if self.n_workers == 1:
             for a, b in chunks:
-                yield (a, b), evaluate_samples(spec, range(a, b), 1)
+                yield (a, b), timed_chunk(spec, range(a, b), 1)
             return
         from concurrent.futures import as_completed
 
         with ThreadPoolExecutor(self.n_workers) as pool:
-            futs = {pool.submit(evaluate_samples, spec, range(a, b), 1): (a, b) for a, b in chunks}
+            futs = {pool.submit(timed_chunk, spec, range(a, b), 1): (a, b) for a, b in chunks}
             try:
                 for f in as_completed(futs):
                     yield futs[f], f.result()
