@@ -420,7 +420,7 @@ def run_sweep(
         chunk_dir, done = None, {}
     missing = [i for i in range(spec.n_samples) if i not in done]
     t_start = time.perf_counter()
-    executor = _executor(scheduler, n_workers)
+    executor = _executor(scheduler, n_workers, spec.cfg)
     t0 = time.perf_counter()
     busy = 0.0
     try:
@@ -508,17 +508,25 @@ class _Local:
         pass
 
 
-def _warm_worker() -> bool:
-    """Load the compiled kernels on a Dask worker once (from numba's cache)."""
-    from ..sim import simulate  # noqa: F401
+def _warm_worker(cfg: dict) -> bool:
+    """Load the compiled kernels on a Dask worker once, from numba's cache: one 2-sample
+    run of the sweep's scenario, so that no chunk pays for it."""
+    import copy
 
+    from ..experiments.runner import run_setup
+    from ..experiments.scenario import set_path
+
+    cfg = copy.deepcopy(cfg)
+    set_path(cfg, "sim.t_final", 2 * cfg["sim"]["sample_period"])
+    with contextlib.suppress(Exception):  # a sample that fails will say why in its chunk
+        run_setup(build(cfg))
     return True
 
 
 class _Dask:
     """Chunks as tasks of a ``dask.distributed`` client; results gathered as they finish."""
 
-    def __init__(self, scheduler: str):
+    def __init__(self, scheduler: str, cfg: dict):
         try:
             from dask.distributed import Client, LocalCluster
         except ImportError as exc:  # pragma: no cover
@@ -536,7 +544,7 @@ class _Dask:
         info = self.client.scheduler_info()
         self.n_workers = max(1, sum(w["nthreads"] for w in info["workers"].values()))
         self.label = f"dask {scheduler} ({self.n_workers} threads)"
-        self.client.run(_warm_worker)
+        self.client.run(_warm_worker, cfg)
 
     def map(self, spec, chunks, lost):
         from dask.distributed import as_completed
@@ -544,7 +552,7 @@ class _Dask:
         fspec = self.client.scatter(spec, broadcast=True)
         futs = {}
         for a, b in chunks:
-            f = self.client.submit(evaluate_samples, fspec, list(range(a, b)), 1, pure=False)
+            f = self.client.submit(timed_chunk, fspec, list(range(a, b)), 1, pure=False)
             futs[f] = (a, b)
         try:
             for f in as_completed(futs):
@@ -564,9 +572,9 @@ class _Dask:
                 self.cluster.close()
 
 
-def _executor(scheduler, n_workers):
+def _executor(scheduler, n_workers, cfg):
     if scheduler is None:
         return _Local(n_workers)
     if not isinstance(scheduler, str) or not scheduler:
         raise ParameterError(f"scheduler must be 'local' or an address, got {scheduler!r}")
-    return _Dask(scheduler)
+    return _Dask(scheduler, cfg)
