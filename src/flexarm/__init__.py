@@ -22,6 +22,15 @@ def run_scenario(name_or_path, overrides=None, **kw):
     return _run(name_or_path, overrides, **kw)
 
 
+def __getattr__(name):
+    # the simulation layer is imported on first use (``import flexarm`` stays light)
+    if name in ("ClosedLoop", "simulate_batch", "Status"):
+        from . import sim
+
+        return getattr(sim, name)
+    raise AttributeError(f"module 'flexarm' has no attribute {name!r}")
+
+
 def simulate(*args, **kw):
     """The sampled-data simulator; see :func:`flexarm.sim.simulate`."""
     from .sim import simulate as _sim
@@ -31,11 +40,14 @@ def simulate(*args, **kw):
 
 __all__ = [
     "ArmParams",
+    "ClosedLoop",
     "FlexibleArm",
     "LinkParams",
+    "Status",
     "__version__",
     "deluca_siciliano_arm",
     "paper_arm",
     "run_scenario",
     "simulate",
+    "simulate_batch",
 ]

@@ -38,3 +38,7 @@ class UnstableClosedLoopError(ParameterError):
 
 class SingularInputGainError(SimulationError):
     """The input gain B of a built-in law is singular at the current state."""
+
+
+class SlowPathWarning(UserWarning):
+    """A controller that could run in the compiled loop runs from Python (the reason is given)."""

@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -161,9 +163,27 @@ class Faulty(Controller):
 
 
 @pytest.mark.parametrize("value", [np.nan, np.inf, -np.inf])
-def test_controller_returning_non_finite_raises(rigid1, value):
-    with pytest.raises(ControllerError, match=r"FaultyPD returned non-finite torque at t=0\.03 s"):
-        simulate(rigid1, Faulty(value=value), t_final=0.1)
+def test_controller_returning_non_finite_diverges(rigid1, value):
+    """A non-finite torque is a divergence on the Python path, as on the compiled one."""
+    res = simulate(rigid1, Faulty(value=value), t_final=0.1)
+    assert res.status == "diverged"
+    assert res.t_fail == pytest.approx(0.03, abs=1e-12)
+    assert res.fail_component == "u"
+    assert re.search(r"FaultyPD returned a non-finite torque", res.message)
+    assert np.all(np.isfinite(res.u)) and res.u.shape[0] == 4  # rows 0..3, the bad one unlogged
+
+
+def test_compiled_law_non_finite_torque_diverges_alike(rigid1):
+    """The compiled path reaches the same branch: a PD gain whose torque overflows to inf."""
+    pd = JointPD(rigid1, sample_period=0.01, kp=1e308, kd=1.0)
+    ref = SinusoidalReference(amplitude=(0.0,), frequency=(0.0,), offset=(3.0,))
+    x0 = np.zeros(2)
+    for compiled in (True, False):
+        res = simulate(rigid1, pd, ref, t_final=0.1, x0=x0, compiled=compiled)
+        assert res.status == "diverged"
+        assert res.t_fail == 0.0
+        assert res.fail_component == "u"
+        assert "joint_pd returned a non-finite torque" in res.message
 
 
 def test_controller_returning_wrong_shape_raises(rigid1):
@@ -184,8 +204,8 @@ def test_unnamed_controller_subclass_is_named_by_its_class(rigid1):
         def update(self, t, state, q, qdot, ref):
             return np.array([np.nan if state == 2 else 0.0]), state + 1, {}
 
-    with pytest.raises(ControllerError, match=r"NaNPD returned non-finite torque at t=0\.02 s"):
-        simulate(rigid1, NaNPD(), t_final=0.1)
+    res = simulate(rigid1, NaNPD(), t_final=0.1)
+    assert "NaNPD returned a non-finite torque" in res.message and res.t_fail == pytest.approx(0.02)
 
 
 def test_duck_typed_controller_is_named_by_its_class(rigid1):
@@ -198,8 +218,10 @@ def test_duck_typed_controller_is_named_by_its_class(rigid1):
         def update(self, t, state, q, qdot, ref):
             return np.array([np.nan if state == 2 else 0.0]), state + 1, None
 
-    with pytest.raises(ControllerError, match=r"DuckPD returned non-finite torque at t=0\.02 s"):
-        simulate(rigid1, DuckPD(), t_final=0.1)
+    res = simulate(rigid1, DuckPD(), t_final=0.1)
+    assert "DuckPD returned a non-finite torque" in res.message and res.t_fail == pytest.approx(
+        0.02
+    )
 
 
 def test_simulation_error_from_a_python_controller_is_not_relabelled(rigid1):

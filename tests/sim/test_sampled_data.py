@@ -140,7 +140,7 @@ def test_polynomial_plant_is_integrated_exactly(undamped):
 def test_misaligned_dt_rejected(damped, ratio):
     pd = JointPD(damped, sample_period=TS, kp=KP, kd=KD)
     with pytest.raises(
-        ValueError, match=rf"Ts must be an integer multiple of dt \(Ts/dt = {ratio:g}\)"
+        ValueError, match=rf"Ts must be an integer multiple of dt \(Ts/dt = {ratio:g}; "
     ):
         simulate(damped, pd, REF, t_final=1.0, dt=TS / ratio, x0=X0)
 

@@ -84,7 +84,7 @@ def test_dt_bool(arm, ctrl):
 # row 17: Ts / dt
 def test_dt_must_divide_Ts(arm, ctrl):
     with pytest.raises(
-        ParameterError, match=r"Ts must be an integer multiple of dt \(Ts/dt = 7\.69\)"
+        ParameterError, match=r"Ts must be an integer multiple of dt \(Ts/dt = 7\.69; "
     ):
         simulate(arm, ctrl, t_final=0.01, dt=0.001 / 7.69)
 

@@ -7,6 +7,8 @@ from .builtin import (
     INPUT_GAINS,
     UIN_MODES,
     BuiltinController,
+    CompiledController,
+    ExternalTorque,
     JointPD,
     NNParams,
     composite_learning,
@@ -15,8 +17,9 @@ from .builtin import (
     observer_control,
 )
 from .internal import InternalGains, internal_model, place_internal_poles
+from .lqr import LQRController, lqr_control
 from .rbf import RBFNetwork, grid_centers
-from .reference import SinusoidalReference
+from .reference import SinusoidalReference, TabulatedReference
 
 __all__ = [
     "ADAPTATIONS",
@@ -24,16 +27,21 @@ __all__ = [
     "INPUT_GAINS",
     "UIN_MODES",
     "BuiltinController",
+    "CompiledController",
     "Controller",
+    "ExternalTorque",
     "InternalGains",
     "JointPD",
+    "LQRController",
     "NNParams",
     "RBFNetwork",
     "SinusoidalReference",
+    "TabulatedReference",
     "composite_learning",
     "error_learning",
     "grid_centers",
     "internal_model",
+    "lqr_control",
     "no_observer",
     "observer_control",
     "place_internal_poles",

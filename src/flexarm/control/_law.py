@@ -1,13 +1,15 @@
-"""Compiled update law shared by every built-in controller (one implementation).
+"""The compiled backstepping law of the paper (one implementation, registered as a law).
 
-The built-in controllers are one law with switches (spec §3):
+Composite learning, error learning, the disturbance observer and plain backstepping are one
+law with options (docs/model.md, "Controllers"):
 
     e1 = y − y_r,  x2d = −k1 e1 + ẏ_r,  e2 = ẏ − x2d,  ẋ2d = −k1(ẏ − ẏ_r) + ÿ_r   (14)–(19)
     u_ex = B⁻¹(−ω̂ᵀϑ − k2 e2 − e1 − D̂ + ẋ2d)                                        (22), (39)
     u_in = k_δ δ + k_δ̇ δ̇                                                           (13)
 
 with the NN term present for composite/error learning and D̂ = Ẑ + k_d2 e2 for the
-disturbance observer; or the joint PD baseline ``u = k_p(y_r − θ) + k_d(ẏ_r − θ̇)``.
+disturbance observer.  The joint PD baseline and LQR are laws of their own
+(:mod:`flexarm.control._pd`, :mod:`flexarm.control.lqr`).
 Adaptive states advance once per sample, by forward Euler (default) or by the exact
 solution of their linear part with the other inputs held ("exact").
 """
@@ -19,11 +21,11 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from .. import status as st
 from ..model import _kernels as kn
+from ._registry import LawSpec, register_law
 from .rbf import rbf_eval
 
-KIND_BACKSTEPPING = 0
-KIND_JOINT_PD = 1
 GAIN_IO = 0  # B = H11 + C H21 (eq. 8)
 GAIN_RIGID = 1  # B = M11⁻¹
 ADAPT_EULER = 0
@@ -32,8 +34,9 @@ NNIN_Y = 0
 NNIN_E = 1
 
 
-class CtrlData(NamedTuple):
-    kind: int
+class BacksteppingData(NamedTuple):
+    """Data of the backstepping law (eqs. 12-42); see :class:`~flexarm.control.BuiltinController`."""
+
     n: int
     C: np.ndarray  # (n, N−n)
     k1: np.ndarray
@@ -56,19 +59,32 @@ class CtrlData(NamedTuple):
     k_delta_dot: np.ndarray
     uin_continuous: bool
     adapt: int
-    kp: np.ndarray
-    kd: np.ndarray
     torque_limit: float
     Ts: float
 
 
-def n_state(cd: CtrlData) -> int:
-    """Length of the flat controller state [x̂2 (n) | ω̂ (P n, row-major) | Ẑ (n)]."""
-    return 2 * cd.n + cd.centers.shape[0] * cd.n
-
-
-def n_diag(n: int) -> int:
-    return 5 * n + n * n
+def spec(cd: BacksteppingData, name: str) -> LawSpec:
+    """State [x̂2 (n) | ω̂ (P n, row-major) | Ẑ (n)]; diagnostics as in :func:`update`."""
+    n, P = cd.n, cd.centers.shape[0]
+    active = ()
+    if cd.use_nn:
+        active += ("x2_hat", "omega_hat")
+    if cd.use_dob:
+        active += ("z_hat",)
+    return LawSpec(
+        name=name,
+        state_layout=(("x2_hat", n), ("omega_hat", P * n), ("z_hat", n)),
+        diag_layout=(
+            ("u_ex", n),
+            ("u_in", n),
+            ("nn_estimate", n),
+            ("observer_estimate", n),
+            ("omega_norm", n),
+            ("B", n * n),
+        ),
+        truth_layout=(("true_unknown", n),),
+        active_state=active,
+    )
 
 
 @njit(cache=True, nogil=True)
@@ -197,7 +213,7 @@ def init_state(cd, q, qd):
 def update(cd, ad, q, qd, yr, ydr, yddr, s):
     """One sample of the law.  Returns (u, u_ex, u_in, new_state, diag, status).
 
-    status: 0 ok, 1 singular input gain B, 2 non-finite torque.
+    status: :mod:`flexarm.status` OK, SINGULAR_B or TORQUE_NONFINITE.
     diag = [u_ex | u_in | ω̂ᵀϑ | D̂ | column norms of ω̂ | B (row-major)].
     """
     n = cd.n
@@ -206,87 +222,96 @@ def update(cd, ad, q, qd, yr, ydr, yddr, s):
     s_new = s.copy()
     u_in = internal_torque(cd.k_delta, cd.k_delta_dot, q, qd, n)
     y, yd = outputs(cd.C, q, qd, n)
-    status = 0
-    if cd.kind == KIND_JOINT_PD:
-        u_ex = mv(cd.kp, yr - q[:n]) + mv(cd.kd, ydr - qd[:n])
-    else:
-        e1 = y - yr
-        x2d = -mv(cd.k1, e1) + ydr
-        e2 = yd - x2d
-        x2d_dot = -mv(cd.k1, yd - ydr) + yddr
-        B, ok = input_gain(cd.input_gain, cd.C, ad, q)
-        if not ok:
-            return np.zeros(n), np.zeros(n), u_in, s_new, diag, 1
-        vv = -mv(cd.k2, e2) - e1 + x2d_dot
+    status = st.OK
+    e1 = y - yr
+    x2d = -mv(cd.k1, e1) + ydr
+    e2 = yd - x2d
+    x2d_dot = -mv(cd.k1, yd - ydr) + yddr
+    B, ok = input_gain(cd.input_gain, cd.C, ad, q)
+    if not ok:
+        return np.zeros(n), np.zeros(n), u_in, s_new, diag, st.SINGULAR_B
+    vv = -mv(cd.k2, e2) - e1 + x2d_dot
+    est = np.zeros(n)
+    th = np.zeros(P)
+    if cd.use_nn:
+        if cd.nn_input == NNIN_Y:
+            z = np.concatenate((y, yd))
+        else:
+            z = np.concatenate((e1, e2))
+        th = rbf_eval(z, cd.nn_scale, cd.centers, cd.inv_b2)
+        W = s[n : n + P * n].copy().reshape((P, n))
         est = np.zeros(n)
-        th = np.zeros(P)
-        if cd.use_nn:
-            if cd.nn_input == NNIN_Y:
-                z = np.concatenate((y, yd))
+        for j in range(n):
+            for p in range(P):
+                est[j] += W[p, j] * th[p]
+        vv = vv - est
+    dhat = np.zeros(n)
+    if cd.use_dob:
+        zh = s[n + P * n :]
+        dhat = zh + mv(cd.kd2, e2)
+        vv = vv - dhat
+    if cd.use_model:
+        r = kn.generalized_rhs(q, qd, np.zeros(n), ad)
+        qdd0, _okm = kn.cholesky_solve(kn.mass_matrix(q, ad), r)
+        est = qdd0[:n] + mv(cd.C, qdd0, n)
+        vv = vv - est
+    Binv, oks = inverse_small(B.copy())
+    u_ex = mv(Binv, vv)
+    if not oks:
+        return np.zeros(n), np.zeros(n), u_in, s_new, diag, st.SINGULAR_B
+    u_ex, _u = saturate(u_ex, u_in, cd.torque_limit)
+    bu = mv(B, u_ex)  # the estimators see the torque actually applied
+    # adaptive laws (25), (28), (41)
+    if cd.use_nn:
+        x2h = s[:n]
+        zn = yd - x2h
+        W = s[n : n + P * n].copy().reshape((P, n))
+        g = e2 + cd.gamma_z * zn
+        if cd.adapt == ADAPT_EULER:
+            x2h_new = x2h + cd.Ts * (est + bu + cd.beta * zn)
+            W_new = W + cd.Ts * cd.gamma * (np.outer(th, g) - cd.xi * W)
+        else:
+            a = np.exp(-cd.beta * cd.Ts)
+            x2h_new = a * x2h + (1.0 - a) / cd.beta * (est + bu + cd.beta * yd)
+            gx = cd.gamma * cd.xi
+            if gx > 0.0:
+                aw = np.exp(-gx * cd.Ts)
+                W_new = aw * W + (1.0 - aw) / cd.xi * np.outer(th, g)
             else:
-                z = np.concatenate((e1, e2))
-            th = rbf_eval(z, cd.nn_scale, cd.centers, cd.inv_b2)
-            W = s[n : n + P * n].copy().reshape((P, n))
-            est = np.zeros(n)
-            for j in range(n):
-                for p in range(P):
-                    est[j] += W[p, j] * th[p]
-            vv = vv - est
-        dhat = np.zeros(n)
-        if cd.use_dob:
-            zh = s[n + P * n :]
-            dhat = zh + mv(cd.kd2, e2)
-            vv = vv - dhat
-        if cd.use_model:
-            r = kn.generalized_rhs(q, qd, np.zeros(n), ad)
-            qdd0, _okm = kn.cholesky_solve(kn.mass_matrix(q, ad), r)
-            est = qdd0[:n] + mv(cd.C, qdd0, n)
-            vv = vv - est
-        Binv, oks = inverse_small(B.copy())
-        u_ex = mv(Binv, vv)
-        if not oks:
-            return np.zeros(n), np.zeros(n), u_in, s_new, diag, 1
-        u_ex, _u = saturate(u_ex, u_in, cd.torque_limit)
-        bu = mv(B, u_ex)  # the estimators see the torque actually applied
-        # adaptive laws (25), (28), (41)
-        if cd.use_nn:
-            x2h = s[:n]
-            zn = yd - x2h
-            W = s[n : n + P * n].copy().reshape((P, n))
-            g = e2 + cd.gamma_z * zn
-            if cd.adapt == ADAPT_EULER:
-                x2h_new = x2h + cd.Ts * (est + bu + cd.beta * zn)
-                W_new = W + cd.Ts * cd.gamma * (np.outer(th, g) - cd.xi * W)
-            else:
-                a = np.exp(-cd.beta * cd.Ts)
-                x2h_new = a * x2h + (1.0 - a) / cd.beta * (est + bu + cd.beta * yd)
-                gx = cd.gamma * cd.xi
-                if gx > 0.0:
-                    aw = np.exp(-gx * cd.Ts)
-                    W_new = aw * W + (1.0 - aw) / cd.xi * np.outer(th, g)
-                else:
-                    W_new = W + cd.Ts * cd.gamma * np.outer(th, g)
-            s_new[:n] = x2h_new
-            s_new[n : n + P * n] = W_new.reshape(P * n)
-            for j in range(n):
-                acc = 0.0
-                for p in range(P):
-                    acc += W[p, j] * W[p, j]
-                diag[4 * n + j] = np.sqrt(acc)
-        if cd.use_dob:
-            zh = s[n + P * n :]
-            forcing = bu + mv(cd.kd2, e2) - x2d_dot
-            if cd.adapt == ADAPT_EULER:
-                zh_new = zh - cd.Ts * mv(cd.kd2, forcing + zh)
-            else:
-                zh_new = mv(cd.dob_phi, zh) - forcing + mv(cd.dob_phi, forcing)
-            s_new[n + P * n :] = zh_new
-        diag[2 * n : 3 * n] = est
-        diag[3 * n : 4 * n] = dhat
-        diag[5 * n :] = B.reshape(n * n)
+                W_new = W + cd.Ts * cd.gamma * np.outer(th, g)
+        s_new[:n] = x2h_new
+        s_new[n : n + P * n] = W_new.reshape(P * n)
+        for j in range(n):
+            acc = 0.0
+            for p in range(P):
+                acc += W[p, j] * W[p, j]
+            diag[4 * n + j] = np.sqrt(acc)
+    if cd.use_dob:
+        zh = s[n + P * n :]
+        forcing = bu + mv(cd.kd2, e2) - x2d_dot
+        if cd.adapt == ADAPT_EULER:
+            zh_new = zh - cd.Ts * mv(cd.kd2, forcing + zh)
+        else:
+            zh_new = mv(cd.dob_phi, zh) - forcing + mv(cd.dob_phi, forcing)
+        s_new[n + P * n :] = zh_new
+    diag[2 * n : 3 * n] = est
+    diag[3 * n : 4 * n] = dhat
+    diag[5 * n :] = B.reshape(n * n)
     u_ex, u = saturate(u_ex, u_in, cd.torque_limit)
     if not np.all(np.isfinite(u)):
-        status = 2
+        status = st.TORQUE_NONFINITE
     diag[:n] = u_ex
     diag[n : 2 * n] = u_in
     return u, u_ex, u_in, s_new, diag, status
+
+
+@njit(cache=True, nogil=True)
+def truth(cd, qdd, u_ex, diag):
+    """The lumped unknown the NN / observer estimates, ÿ − B u_ex, from the plant's q̈."""
+    n = cd.n
+    ydd = qdd[:n] + mv(cd.C, qdd, n)
+    Bm = diag[5 * n :].copy().reshape((n, n))
+    return ydd - mv(Bm, u_ex)
+
+
+register_law(BacksteppingData, init=init_state, update=update, truth=truth)

@@ -23,9 +23,11 @@ import numpy as np
 import scipy.linalg
 
 from .. import _validation as v
-from ..errors import ParameterError
+from .. import status as st
+from ..errors import ParameterError, SingularInputGainError
 from ..model import FlexibleArm
-from . import _law
+from . import _law, _pd
+from ._registry import LawSpec, py_init, py_update
 from .base import Controller
 from .internal import InternalGains
 from .rbf import RBFNetwork
@@ -62,7 +64,50 @@ class NNParams:
             raise TypeError("NNParams.network must be an RBFNetwork")
 
 
-class BuiltinController(Controller):
+class CompiledController(Controller):
+    """A controller whose law runs inside the compiled closed loop.
+
+    Subclasses set ``arm``, ``sample_period``, ``name``, ``alpha`` (or None), ``data`` (the
+    law's registered data, see :mod:`flexarm.control._registry`) and ``law`` (its
+    :class:`~flexarm.control._registry.LawSpec`).  ``init_state`` and ``update`` call the
+    same compiled law from Python, so a compiled controller also runs on the Python loop.
+    """
+
+    arm: FlexibleArm
+    data: tuple
+    law: LawSpec
+    alpha = None
+
+    def init_state(self, t0, q, qdot, ref) -> np.ndarray:
+        q = np.asarray(q, dtype=float)
+        qdot = np.asarray(qdot, dtype=float)
+        return py_init(self.data, q, qdot)
+
+    def update(self, t, state, q, qdot, ref):
+        yr, ydr, yddr = (np.asarray(r, dtype=float) for r in ref)
+        u, _u_ex, _u_in, s_new, diag, status = py_update(
+            self.data,
+            self.arm.data,
+            np.asarray(q, float),
+            np.asarray(qdot, float),
+            yr,
+            ydr,
+            yddr,
+            np.asarray(state, float),
+        )
+        if status == st.SINGULAR_B:
+            raise SingularInputGainError(
+                f"{self.name}: input gain B is singular at t={t:.6g} s, θ={np.asarray(q)[: self.arm.n]}, "
+                f"δ={np.asarray(q)[self.arm.n :]}; a smaller alpha keeps B invertible"
+            )
+        out = self.law.split(self.law.diag_layout, diag[None, :])
+        out = {k: a[0] for k, a in out.items()}
+        if "B" in out:
+            out["B"] = out["B"].reshape(self.arm.n, self.arm.n)
+        return u, s_new, out
+
+
+class BuiltinController(CompiledController):
     """Backstepping output-tracking law with optional NN or observer, plus u_in (eq. 12).
 
     Parameters
@@ -152,8 +197,9 @@ class BuiltinController(Controller):
             }[self.compensation]
         )
         self.data = self._build()
+        self.law = _law.spec(self.data, self.name)
 
-    def _build(self) -> _law.CtrlData:
+    def _build(self) -> _law.BacksteppingData:
         n = self.arm.n
         C = self.arm.output_matrix(self.alpha)
         if self.nn is not None:
@@ -165,8 +211,7 @@ class BuiltinController(Controller):
             centers, scale, inv_b2, nn_in = np.zeros((0, 2 * n)), np.ones(2 * n), 1.0, 0
             beta = gamma = gz = xi = 0.0
         kd2 = self.k_d2 if self.k_d2 is not None else np.zeros((n, n))
-        return _law.CtrlData(
-            kind=_law.KIND_BACKSTEPPING,
+        return _law.BacksteppingData(
             n=n,
             C=C,
             k1=self.k1,
@@ -189,38 +234,9 @@ class BuiltinController(Controller):
             k_delta_dot=np.ascontiguousarray(self.internal.k_delta_dot),
             uin_continuous=self.u_in == "continuous",
             adapt=_law.ADAPT_EULER if self.adaptation == "euler" else _law.ADAPT_EXACT,
-            kp=np.zeros((n, n)),
-            kd=np.zeros((n, n)),
             torque_limit=self.torque_limit,
             Ts=self.sample_period,
         )
-
-    # ----------------------------------------------------------- the interface
-    def init_state(self, t0, q, qdot, ref) -> np.ndarray:
-        q = np.asarray(q, dtype=float)
-        qdot = np.asarray(qdot, dtype=float)
-        return _law.init_state(self.data, q, qdot)
-
-    def update(self, t, state, q, qdot, ref):
-        yr, ydr, yddr = (np.asarray(r, dtype=float) for r in ref)
-        u, _u_ex, _u_in, s_new, diag, status = _law.update(
-            self.data,
-            self.arm.data,
-            np.asarray(q, float),
-            np.asarray(qdot, float),
-            yr,
-            ydr,
-            yddr,
-            np.asarray(state, float),
-        )
-        if status == 1:
-            from ..errors import SingularInputGainError
-
-            raise SingularInputGainError(
-                f"{self.name}: input gain B is singular at t={t:.6g} s, θ={np.asarray(q)[: self.arm.n]}, "
-                f"δ={np.asarray(q)[self.arm.n :]}; a smaller alpha keeps B invertible"
-            )
-        return u, s_new, unpack_diag(diag, self.arm.n)
 
     def replace(self, **changes) -> BuiltinController:
         """A copy with some constructor arguments changed (validated again)."""
@@ -250,18 +266,7 @@ class BuiltinController(Controller):
         )
 
 
-def unpack_diag(diag: np.ndarray, n: int) -> dict[str, np.ndarray]:
-    return {
-        "u_ex": diag[:n].copy(),
-        "u_in": diag[n : 2 * n].copy(),
-        "nn_estimate": diag[2 * n : 3 * n].copy(),
-        "observer_estimate": diag[3 * n : 4 * n].copy(),
-        "omega_norm": diag[4 * n : 5 * n].copy(),
-        "B": diag[5 * n :].reshape(n, n).copy(),
-    }
-
-
-class JointPD(BuiltinController):
+class JointPD(CompiledController):
     """Baseline ``u = k_p(y_r − θ) + k_d(ẏ_r − θ̇)`` on the joint angles (+ optional u_in)."""
 
     def __init__(
@@ -275,21 +280,37 @@ class JointPD(BuiltinController):
         torque_limit: float = np.inf,
         name: str = "joint_pd",
         alpha=None,
+        u_in: str = "sampled",
     ) -> None:
+        if not isinstance(arm, FlexibleArm):
+            raise TypeError("JointPD: arm must be a FlexibleArm")
+        who = "JointPD"
         n = arm.n
-        self.kp = v.gain_matrix("JointPD", "kp", kp, n, "N·m/rad")
-        self.kd = v.gain_matrix("JointPD", "kd", kd, n, "N·m·s/rad")
-        super().__init__(
-            arm,
-            sample_period=sample_period,
-            alpha=np.zeros(n) if alpha is None else alpha,
-            k1=1.0,
-            k2=1.0,
-            internal=internal,
-            torque_limit=torque_limit,
-            name=name,
+        self.arm = arm
+        self.sample_period = v.positive(who, "Ts", sample_period, "s")
+        self.kp = v.gain_matrix(who, "kp", kp, n, "N·m/rad")
+        self.kd = v.gain_matrix(who, "kd", kd, n, "N·m·s/rad")
+        self.alpha = (
+            None if alpha is None else v.open_interval_vector(who, "alpha", alpha, n, -1.0, 1.0)
         )
-        self.data = self.data._replace(kind=_law.KIND_JOINT_PD, kp=self.kp, kd=self.kd)
+        self.u_in = v.choice(who, "u_in", u_in, UIN_MODES)
+        if torque_limit != np.inf:
+            torque_limit = v.positive(who, "torque_limit", torque_limit, "N·m")
+        self.torque_limit = float(torque_limit)
+        self.internal = InternalGains.zero(arm) if internal is None else internal
+        self.internal.check(arm)
+        self.name = name
+        self.data = _pd.JointPDData(
+            n=n,
+            kp=self.kp,
+            kd=self.kd,
+            k_delta=np.ascontiguousarray(self.internal.k_delta),
+            k_delta_dot=np.ascontiguousarray(self.internal.k_delta_dot),
+            uin_continuous=self.u_in == "continuous",
+            torque_limit=self.torque_limit,
+            Ts=self.sample_period,
+        )
+        self.law = _pd.io_spec(name, n)
 
     def replace(self, **changes):
         kw = dict(
@@ -300,10 +321,58 @@ class JointPD(BuiltinController):
             torque_limit=self.torque_limit,
             name=self.name,
             alpha=self.alpha,
+            u_in=self.u_in,
         )
         kw.update(changes)
         arm = kw.pop("arm", self.arm)
         return JointPD(arm, **kw)
+
+    def __repr__(self) -> str:
+        return f"JointPD({self.name!r}, Ts={self.sample_period}, kp={self.kp.tolist()}, kd={self.kd.tolist()})"
+
+
+class ExternalTorque(CompiledController):
+    """The torque is set from outside at each step: ``ClosedLoop.step(n, u=...)``.
+
+    For reinforcement learning and open-loop studies: ``u`` (N m, shape (n,)) is held over
+    the samples of that step and clipped to ``|u_i| <= torque_limit``.  Starts at zero.
+    """
+
+    def __init__(
+        self,
+        arm: FlexibleArm,
+        *,
+        sample_period: float,
+        torque_limit: float = np.inf,
+        name: str = "external",
+    ) -> None:
+        if not isinstance(arm, FlexibleArm):
+            raise TypeError("ExternalTorque: arm must be a FlexibleArm")
+        who = "ExternalTorque"
+        n, N = arm.n, arm.N
+        self.arm = arm
+        self.sample_period = v.positive(who, "Ts", sample_period, "s")
+        if torque_limit != np.inf:
+            torque_limit = v.positive(who, "torque_limit", torque_limit, "N·m")
+        self.torque_limit = float(torque_limit)
+        self.name = name
+        self.data = _pd.ExternalTorqueData(
+            n=n,
+            u_cmd=np.zeros(n),
+            k_delta=np.zeros((n, N - n)),
+            k_delta_dot=np.zeros((n, N - n)),
+            uin_continuous=False,
+            torque_limit=self.torque_limit,
+            Ts=self.sample_period,
+        )
+        self.law = _pd.io_spec(name, n)
+
+    def set_torque(self, u) -> None:
+        """Set the torque held from the next sample on (N m, shape (n,))."""
+        self.data.u_cmd[:] = v.vector("ExternalTorque", "u", u, self.arm.n, "N·m")
+
+    def __repr__(self) -> str:
+        return f"ExternalTorque({self.name!r}, Ts={self.sample_period}, torque_limit={self.torque_limit})"
 
 
 # ------------------------------------------------------------------ factories

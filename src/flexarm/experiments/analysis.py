@@ -121,15 +121,8 @@ def active_states(arm: FlexibleArm, ctrl: BuiltinController) -> np.ndarray:
     """Indices of the augmented state that the law uses (x̂2, ω̂ only with the NN; Ẑ only
     with the observer): unused controller states are constants and would add eigenvalues
     exactly at 1 (sampled) or 0 (continuous)."""
-    n, N = arm.n, arm.N
-    P = ctrl.data.centers.shape[0]
-    idx = list(range(2 * N))
-    base = 2 * N
-    if ctrl.data.use_nn:
-        idx += list(range(base, base + n + P * n))
-    if ctrl.data.use_dob:
-        idx += list(range(base + n + P * n, base + 2 * n + P * n))
-    return np.array(idx)
+    N = arm.N
+    return np.concatenate([np.arange(2 * N), 2 * N + ctrl.law.active_indices()]).astype(int)
 
 
 def _spectrum(J: np.ndarray, idx: np.ndarray) -> np.ndarray | None:

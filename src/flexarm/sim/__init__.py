@@ -1,13 +1,22 @@
 """Simulation layer: owns the only time loop."""
 
+from ..status import Status
+from .batch import RunSummary, simulate_batch, summarize
+from .closed_loop import ClosedLoop, LoopState
 from .disturbance import SinusoidalDisturbance
 from .result import SimulationResult
 from .simulator import INTEGRATORS, default_initial_state, simulate
 
 __all__ = [
     "INTEGRATORS",
+    "ClosedLoop",
+    "LoopState",
+    "RunSummary",
     "SimulationResult",
     "SinusoidalDisturbance",
+    "Status",
     "default_initial_state",
     "simulate",
+    "simulate_batch",
+    "summarize",
 ]

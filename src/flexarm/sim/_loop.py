@@ -2,8 +2,12 @@
 
 Timing semantics: t_k = k·Ts from the integer k; the measurement at t_k is taken before
 u_k is computed; u_k is held on [t_k, t_{k+1}); the plant is integrated by ``nsub``
-RK4 steps of h = Ts/nsub that land exactly on t_{k+1}; there are K + 1 controller
-updates for K = T/Ts (the last, at t = T, is logged but never applied).
+RK4 steps of h = Ts/nsub that land exactly on t_{k+1}; a run of T = K·Ts makes K + 1
+controller updates (the last, at t = T, is logged but never applied).
+
+The loop is generic over the control law: :func:`flexarm.control._registry.law_update`
+is resolved at compile time from the type of the law's data ``cd`` (one specialisation per
+law).  Status codes are those of :mod:`flexarm.status`.
 """
 
 from __future__ import annotations
@@ -11,17 +15,13 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..control import _law
+from .. import status as st
+from ..control._registry import law_init, law_truth, law_update
 from ..control.reference import ref_eval
 from ..model import _kernels as kn
 from .disturbance import dist_eval
 
-OK = 0
-ST_MASS = 1  # mass matrix not positive definite
-ST_NONFINITE = 2
-ST_LARGE = 3
-ST_SINGULAR_B = 4
-ST_TORQUE = 5
+OK = st.OK
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -54,32 +54,45 @@ def _rhs(ad, dd, x, t, u_hold, kdel, kdeld, cont):
 
 
 @njit(cache=True, nogil=True)
+def _stage_status(xs):
+    """Why a stage's forward dynamics failed: its state overflowed, or M is not PD there."""
+    for i in range(xs.shape[0]):
+        if not np.isfinite(xs[i]):
+            return st.STAGE_NONFINITE
+    return st.MASS_NOT_PD
+
+
+@njit(cache=True, nogil=True)
 def rk4_rest(ad, dd, x, t, h, u_hold, kdel, kdeld, cont, k1, ok1):
-    """One classical RK4 step of length h from (t, x), given its first stage k1 = f(t, x)."""
+    """One classical RK4 step of length h from (t, x), given its first stage k1 = f(t, x).
+
+    Returns (x_next, status): OK, or the status of the first failing stage.
+    """
     m = x.shape[0]
     xs = np.empty(m)
     acc = k1.copy()
+    if not ok1:
+        return x.copy(), _stage_status(x)
     for i in range(m):
         xs[i] = x[i] + 0.5 * h * k1[i]
     k2, ok2 = _rhs(ad, dd, xs, t + 0.5 * h, u_hold, kdel, kdeld, cont)
+    if not ok2:
+        return xs, _stage_status(xs)
     for i in range(m):
         xs[i] = x[i] + 0.5 * h * k2[i]
         acc[i] += 2.0 * k2[i]
     k3, ok3 = _rhs(ad, dd, xs, t + 0.5 * h, u_hold, kdel, kdeld, cont)
+    if not ok3:
+        return xs, _stage_status(xs)
     for i in range(m):
         xs[i] = x[i] + h * k3[i]
         acc[i] += 2.0 * k3[i]
     k4, ok4 = _rhs(ad, dd, xs, t + h, u_hold, kdel, kdeld, cont)
+    if not ok4:
+        return xs, _stage_status(xs)
     for i in range(m):
         xs[i] = x[i] + (h / 6.0) * (acc[i] + k4[i])
-    return xs, ok1 and ok2 and ok3 and ok4
-
-
-@njit(cache=True, nogil=True)
-def rk4_step(ad, dd, x, t, h, u_hold, kdel, kdeld, cont):
-    """One classical RK4 step of length h from (t, x) under the held torque."""
-    k1, ok1 = _rhs(ad, dd, x, t, u_hold, kdel, kdeld, cont)
-    return rk4_rest(ad, dd, x, t, h, u_hold, kdel, kdeld, cont, k1, ok1)
+    return xs, OK
 
 
 @njit(cache=True, nogil=True)
@@ -89,13 +102,13 @@ def check_state(x, max_state):
     big = 0.0
     for i in range(x.shape[0]):
         if not np.isfinite(x[i]):
-            return ST_NONFINITE, i
+            return st.STATE_NONFINITE, i
         a = abs(x[i])
         if a > big:
             big = a
             worst = i
     if big > max_state:
-        return ST_LARGE, worst
+        return st.STATE_LARGE, worst
     return OK, -1
 
 
@@ -107,57 +120,94 @@ def advance(ad, dd, x, t0, h, nsub, u_hold, kdel, kdeld, cont, max_state):
 
 
 @njit(cache=True, nogil=True)
+def advance_plant(ad, dd, x, t0, h, nsub, u_hold, max_state):
+    """The plant alone over one hold interval [t0, t0 + nsub h] under the torque ``u_hold``.
+
+    Same numerics as the closed loop (RK4 sub-steps of h); for environments and batch
+    stepping.  Returns (x_end, status, component, steps_done, x_last_ok).
+    """
+    n, N = ad.n, ad.N
+    z = np.zeros((n, N - n))
+    return advance(ad, dd, x, t0, h, nsub, u_hold, z, z, False, max_state)
+
+
+@njit(cache=True, nogil=True)
 def advance_k1(ad, dd, x, t0, h, nsub, u_hold, kdel, kdeld, cont, max_state, k1, ok1):
     """:func:`advance` given the first RK4 stage f(t0, x) (reused from the diagnostics)."""
     xc = x.copy()
     for s in range(nsub):
         if s == 0:
-            xn, ok = rk4_rest(ad, dd, xc, t0, h, u_hold, kdel, kdeld, cont, k1, ok1)
+            xn, status = rk4_rest(ad, dd, xc, t0, h, u_hold, kdel, kdeld, cont, k1, ok1)
         else:
-            xn, ok = rk4_step(ad, dd, xc, t0 + s * h, h, u_hold, kdel, kdeld, cont)
-        if not ok:
-            return xc, ST_MASS, -1, s, xc
-        st, comp = check_state(xn, max_state)
-        if st != OK:
-            return xn, st, comp, s, xc
+            k1s, ok1s = _rhs(ad, dd, xc, t0 + s * h, u_hold, kdel, kdeld, cont)
+            xn, status = rk4_rest(ad, dd, xc, t0 + s * h, h, u_hold, kdel, kdeld, cont, k1s, ok1s)
+        if status != OK:
+            return xc, status, -1, s, xc
+        status, comp = check_state(xn, max_state)
+        if status != OK:
+            return xn, status, comp, s, xc
         xc = xn
     return xc, OK, -1, nsub, xc
 
 
 @njit(cache=True, nogil=True)
-def run_builtin(ad, cd, rd, dd, x0, K, nsub, max_state):
-    """Closed loop with a built-in controller; all outputs preallocated for K + 1 samples."""
+def _finite3(a, b, c):
+    for i in range(a.shape[0]):
+        if not (np.isfinite(a[i]) and np.isfinite(b[i]) and np.isfinite(c[i])):
+            return False
+    return True
+
+
+@njit(cache=True, nogil=True)
+def init_law(cd, x, N):
+    """The law's state at t = 0 from the initial plant state."""
+    return law_init(cd, x[:N].copy(), x[N:].copy())
+
+
+@njit(cache=True, nogil=True)
+def run_samples(
+    ad, cd, rd, dd, x, s, k0, nk, final, nsub, max_state, X, U, YR, YRD, FD, TRUE, DIAG
+):
+    """Closed loop over the samples k0 .. k0 + nk − 1, logging row k of each buffer.
+
+    Each sample: measure at t_k, update the law, log, hold u over [t_k, t_{k+1}) and
+    integrate.  With ``final``, sample k0 + nk is also measured, updated and logged but not
+    applied (the last row of a run).  Returns (x, s, status, component, k_last, t_fail,
+    x_fail): the state after the last applied sample, the law state that goes with it, and
+    the row k_last of the last logged sample.  ``step`` and ``run`` are both calls of this
+    one function, so stepping and running give bitwise-identical trajectories.
+    """
     N = ad.N
     n = ad.n
     Ts = cd.Ts
     h = Ts / nsub
-    X = np.zeros((K + 1, 2 * N))
-    U = np.zeros((K + 1, n))
-    YR = np.zeros((K + 1, n))
-    YRD = np.zeros((K + 1, n))
-    FD = np.zeros((K + 1, n))
-    TRUE = np.zeros((K + 1, n))
-    DIAG = np.zeros((K + 1, 5 * n + n * n))
-    x = x0.copy()
-    s = _law.init_state(cd, x[:N], x[N:])
     status = OK
     comp = -1
-    k_last = K
+    k_end = k0 + nk
+    k_last = k_end if final else k_end - 1
     t_fail = np.nan
-    x_fail = x0.copy()
-    for k in range(K + 1):
+    x_fail = x.copy()
+    for k in range(k0, k_end + 1):
+        if k == k_end and not final:
+            break
         t = k * Ts
         q = x[:N].copy()
         qd = x[N:].copy()
-        yr, ydr, yddr = ref_eval(rd, t)
-        u, u_ex, _u_in, s_new, diag, cst = _law.update(cd, ad, q, qd, yr, ydr, yddr, s)
+        yr, ydr, yddr = ref_eval(rd, k, t)
         X[k] = x
-        YR[k] = yr
-        YRD[k] = ydr
         fd = dist_eval(dd, t)
         FD[k] = fd
-        if cst != 0:
-            status = ST_SINGULAR_B if cst == 1 else ST_TORQUE
+        if not _finite3(yr, ydr, yddr):
+            status = st.REFERENCE_NONFINITE
+            k_last = k
+            t_fail = t
+            x_fail = x.copy()
+            break
+        YR[k] = yr
+        YRD[k] = ydr
+        u, u_ex, _u_in, s_new, diag, cst = law_update(cd, ad, q, qd, yr, ydr, yddr, s)
+        if cst != OK:
+            status = cst
             k_last = k
             t_fail = t
             x_fail = x.copy()
@@ -170,14 +220,11 @@ def run_builtin(ad, cd, rd, dd, x0, K, nsub, max_state):
             u_hold = u
         # first RK4 stage f(t_k, x_k): q̈ under the applied torque, reused below
         k1, ok1 = _rhs(ad, dd, x, t, u_hold, cd.k_delta, cd.k_delta_dot, cd.uin_continuous)
-        # the true lumped unknown the NN / observer estimates: ÿ − B u_ex at t_k
-        if cd.kind == _law.KIND_BACKSTEPPING and ok1:
-            ydd = k1[N : N + n] + _law.mv(cd.C, k1, N + n)
-            Bm = diag[5 * n :].copy().reshape((n, n))
-            TRUE[k] = ydd - _law.mv(Bm, u_ex)
-        if k == K:
+        if TRUE.shape[1] > 0 and ok1:
+            TRUE[k] = law_truth(cd, k1[N:], u_ex, diag)
+        if k == k_end:
             break
-        xn, st, c, steps, x_ok = advance_k1(
+        xn, stt, c, steps, x_ok = advance_k1(
             ad,
             dd,
             x,
@@ -192,8 +239,8 @@ def run_builtin(ad, cd, rd, dd, x0, K, nsub, max_state):
             k1,
             ok1,
         )
-        if st != OK:
-            status = st
+        if stt != OK:
+            status = stt
             comp = c
             k_last = k
             t_fail = (k * nsub + steps + 1) * (Ts / nsub)  # from integers, like t_k
@@ -203,21 +250,21 @@ def run_builtin(ad, cd, rd, dd, x0, K, nsub, max_state):
         s = s_new
     if status == OK:
         x_fail = x.copy()  # the last (finite) state of a run that did not fail
-    return X, U, YR, YRD, FD, TRUE, DIAG, status, comp, k_last, t_fail, x_fail
+    return x, s, status, comp, k_last, t_fail, x_fail
 
 
 @njit(cache=True, nogil=True)
 def one_sample(ad, cd, rd, dd, x, s, t, nsub, max_state):
-    """The sampled closed-loop map (x_k, s_k) -> (x_k+1, s_k+1); status as in run_builtin."""
+    """The sampled closed-loop map (x_k, s_k) -> (x_k+1, s_k+1, status); for analysis."""
     N = ad.N
     q = x[:N].copy()
     qd = x[N:].copy()
-    yr, ydr, yddr = ref_eval(rd, t)
-    u, u_ex, _u_in, s_new, _diag, cst = _law.update(cd, ad, q, qd, yr, ydr, yddr, s)
-    if cst != 0:
-        return x.copy(), s.copy(), ST_SINGULAR_B
+    yr, ydr, yddr = ref_eval(rd, 0, t)
+    u, u_ex, _u_in, s_new, _diag, cst = law_update(cd, ad, q, qd, yr, ydr, yddr, s)
+    if cst != OK:
+        return x.copy(), s.copy(), cst
     u_hold = u_ex if cd.uin_continuous else u
-    xn, st, _c, _steps, _x_ok = advance(
+    xn, stt, _c, _steps, _x_ok = advance(
         ad,
         dd,
         x,
@@ -230,7 +277,7 @@ def one_sample(ad, cd, rd, dd, x, s, t, nsub, max_state):
         cd.uin_continuous,
         max_state,
     )
-    return xn, s_new, st
+    return xn, s_new, stt
 
 
 @njit(cache=True, nogil=True)
@@ -242,12 +289,12 @@ def closed_loop_field(ad, cd, rd, dd, x, s, t):
     N = ad.N
     q = x[:N].copy()
     qd = x[N:].copy()
-    yr, ydr, yddr = ref_eval(rd, t)
-    u, _u_ex, _u_in, s_new, _diag, cst = _law.update(cd, ad, q, qd, yr, ydr, yddr, s)
+    yr, ydr, yddr = ref_eval(rd, 0, t)
+    u, _u_ex, _u_in, s_new, _diag, cst = law_update(cd, ad, q, qd, yr, ydr, yddr, s)
     out = np.empty(2 * N + s.shape[0])
     tau = u + dist_eval(dd, t)
     qdd, ok = kn.forward_dynamics(q, qd, tau, ad)
     out[:N] = qd
     out[N : 2 * N] = qdd
     out[2 * N :] = (s_new - s) / cd.Ts
-    return out, ok and cst == 0
+    return out, ok and cst == OK

@@ -1,0 +1,165 @@
+"""Compiled control laws: each law registers its own data type and three compiled functions.
+
+A law is a frozen ``NamedTuple`` of plain arrays and numbers (its *data*) plus
+
+- ``init(cd, q, qdot) -> s``: the flat controller state at the first sample;
+- ``update(cd, ad, q, qdot, y_r, ydot_r, yddot_r, s) -> (u, u_ex, u_in, s_new, diag, status)``:
+  one sample, pure (it must not modify ``s``); ``u`` is the torque to hold, ``u_ex``/``u_in``
+  its parts (``u_in`` is the internal-dynamics term of eq. 13, zero for most laws), ``diag``
+  a flat row of diagnostics whose layout the law declares in its :class:`LawSpec`, and
+  ``status`` a :mod:`flexarm.status` code (``OK``, ``SINGULAR_B``, ``TORQUE_NONFINITE``);
+- ``truth(cd, qdd, u_ex, diag) -> row`` (optional): quantities that need the plant's true
+  acceleration q̈ at the sample (the lumped unknown an estimator tracks); default none.
+
+Every law's data must also have the fields the loop reads: ``Ts`` (s), ``k_delta`` and
+``k_delta_dot`` ((n, N − n) internal-dynamics gains) and ``uin_continuous`` (bool: apply
+``u_in`` continuously inside the RK4 stages instead of holding it with ``u_ex``).
+
+The closed loop calls the generic :func:`law_init`, :func:`law_update` and
+:func:`law_truth`; numba resolves them at compile time from the type of ``cd`` (one
+specialisation per law, cached on disk like every other kernel).  See
+``docs/architecture.md`` ("How to add a law").
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+from numba.extending import overload
+
+
+@dataclass(frozen=True)
+class LawSpec:
+    """What a compiled law declares about itself (Python side, for results and analysis).
+
+    ``state_layout`` and ``diag_layout`` are ``(name, size)`` pairs in the order of the flat
+    state and diagnostics rows; ``truth_names`` the ``(name, size)`` pairs of its truth row.
+    ``active_state`` names the state blocks that the law actually uses (the others are
+    constants: they are left out of closed-loop spectra).
+    """
+
+    name: str
+    state_layout: tuple[tuple[str, int], ...]
+    diag_layout: tuple[tuple[str, int], ...]
+    truth_layout: tuple[tuple[str, int], ...] = ()
+    active_state: tuple[str, ...] | None = None
+
+    @property
+    def n_state(self) -> int:
+        return sum(s for _, s in self.state_layout)
+
+    @property
+    def n_diag(self) -> int:
+        return sum(s for _, s in self.diag_layout)
+
+    @property
+    def n_truth(self) -> int:
+        return sum(s for _, s in self.truth_layout)
+
+    def split(self, layout: tuple[tuple[str, int], ...], rows: np.ndarray) -> dict:
+        """Split a (K, width) array into named columns following ``layout``."""
+        out, c = {}, 0
+        for name, size in layout:
+            out[name] = rows[:, c : c + size].copy()
+            c += size
+        return out
+
+    def active_indices(self) -> np.ndarray:
+        """Indices of the flat state that the law uses."""
+        idx, c = [], 0
+        for name, size in self.state_layout:
+            if self.active_state is None or name in self.active_state:
+                idx += list(range(c, c + size))
+            c += size
+        return np.array(idx, dtype=np.int64)
+
+
+@dataclass(frozen=True)
+class _Impl:
+    init: object
+    update: object
+    truth: object
+
+
+_LAWS: dict[type, _Impl] = {}
+
+
+@njit(cache=True, nogil=True)
+def _no_truth(cd, qdd, u_ex, diag):
+    return np.zeros(0)
+
+
+def register_law(data_type: type, *, init, update, truth=None) -> None:
+    """Register the compiled functions of a law whose data has type ``data_type``."""
+    if not (isinstance(data_type, type) and issubclass(data_type, tuple)):
+        raise TypeError("register_law: data_type must be a NamedTuple class")
+    _LAWS[data_type] = _Impl(init, update, truth if truth is not None else _no_truth)
+
+
+def is_registered(data) -> bool:
+    """Whether ``data`` is the data of a registered compiled law."""
+    return type(data) in _LAWS
+
+
+def _impl_for(cd):
+    cls = getattr(cd, "instance_class", None)
+    return _LAWS.get(cls)
+
+
+def law_init(cd, q, qd):  # pragma: no cover - replaced by the overload in compiled code
+    raise NotImplementedError
+
+
+def law_update(cd, ad, q, qd, yr, ydr, yddr, s):  # pragma: no cover - see law_init
+    raise NotImplementedError
+
+
+def law_truth(cd, qdd, u_ex, diag):  # pragma: no cover - see law_init
+    raise NotImplementedError
+
+
+@overload(law_init, jit_options={"cache": True})
+def _ov_init(cd, q, qd):
+    impl = _impl_for(cd)
+    if impl is None:
+        return None
+    f = impl.init
+    return lambda cd, q, qd: f(cd, q, qd)
+
+
+@overload(law_update, jit_options={"cache": True})
+def _ov_update(cd, ad, q, qd, yr, ydr, yddr, s):
+    impl = _impl_for(cd)
+    if impl is None:
+        return None
+    f = impl.update
+    return lambda cd, ad, q, qd, yr, ydr, yddr, s: f(cd, ad, q, qd, yr, ydr, yddr, s)
+
+
+@overload(law_truth, jit_options={"cache": True})
+def _ov_truth(cd, qdd, u_ex, diag):
+    impl = _impl_for(cd)
+    if impl is None:
+        return None
+    f = impl.truth
+    return lambda cd, qdd, u_ex, diag: f(cd, qdd, u_ex, diag)
+
+
+@njit(cache=True, nogil=True)
+def py_init(cd, q, qd):
+    """:func:`law_init` callable from Python."""
+    return law_init(cd, q, qd)
+
+
+@njit(cache=True, nogil=True)
+def py_update(cd, ad, q, qd, yr, ydr, yddr, s):
+    """:func:`law_update` callable from Python."""
+    return law_update(cd, ad, q, qd, yr, ydr, yddr, s)
+
+
+@njit(cache=True, nogil=True)
+def py_truth(cd, qdd, u_ex, diag):
+    """:func:`law_truth` callable from Python."""
+    return law_truth(cd, qdd, u_ex, diag)

@@ -1,0 +1,718 @@
+"""`ClosedLoop`: the sampled-data closed loop as an object that can be stepped and run.
+
+The controller is updated at t_k = k·Ts (Ts = ``controller.sample_period``) and its torque
+held (zero-order hold); the plant is integrated by fixed-step RK4 with a step ``dt`` that
+divides Ts exactly (or, for verification, by ``scipy.integrate.solve_ivp`` restarted at
+every sample).  Controllers with a registered compiled law (every built-in one) run with
+the plant in one compiled loop (:func:`flexarm.sim._loop.run_samples`); any other
+controller is called back from Python at each sample.  ``step`` and ``run`` are the same
+compiled call, so K steps and a run of K samples give bitwise-identical trajectories.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from .. import __version__
+from .. import _validation as v
+from ..control import SinusoidalReference, TabulatedReference
+from ..control._registry import is_registered
+from ..control.reference import table_data
+from ..errors import (
+    ControllerError,
+    ParameterError,
+    SimulationError,
+    SingularInputGainError,
+    SlowPathWarning,
+)
+from ..model import FlexibleArm
+from ..model import _kernels as kn
+from ..status import Status
+from . import _loop
+from .disturbance import SinusoidalDisturbance, dist_eval
+from .result import SimulationResult
+
+INTEGRATORS = ("rk4", "solve_ivp")
+_WARNED: set[str] = set()
+
+
+class LoopState(NamedTuple):
+    """State of a closed loop at its current sample: plant ``q``, ``qdot`` and the
+    controller's own state (copies)."""
+
+    q: np.ndarray
+    qdot: np.ndarray
+    controller: Any
+
+
+def _warn_once(reason: str) -> None:
+    if reason not in _WARNED:
+        _WARNED.add(reason)
+        warnings.warn(
+            f"flexarm: the controller runs from Python, not in the compiled loop: {reason}",
+            SlowPathWarning,
+            stacklevel=4,
+        )
+
+
+def _steps(Ts: float, dt: float | None) -> tuple[float, int]:
+    if dt is None:
+        nsub = max(1, math.ceil(Ts / 1e-3 - 1e-9))
+        return Ts / nsub, nsub
+    dt = v.positive("simulate", "dt", dt, "s")
+    if dt > Ts * (1 + 1e-12):
+        raise ParameterError(f"simulate: dt must satisfy 0 < dt <= Ts (s), got dt={dt}, Ts={Ts}")
+    ratio = Ts / dt
+    nsub = round(ratio)
+    if abs(ratio - nsub) > 1e-9 * ratio:
+        raise ParameterError(
+            f"simulate: Ts must be an integer multiple of dt (Ts/dt = {ratio:.10g}; "
+            f"Ts={Ts!r} s, dt={dt!r} s)"
+        )
+    return Ts / nsub, nsub
+
+
+def _name(controller) -> str:
+    return getattr(controller, "name", "") or type(controller).__name__
+
+
+def _ref_sample(reference, t: float, n: int):
+    """(y_r, ẏ_r, ÿ_r) at t, checked: three arrays of shape (n,) (finiteness is the loop's)."""
+    ref = reference(t)
+    if not isinstance(ref, tuple | list) or len(ref) != 3:
+        got = f"{len(ref)} items" if isinstance(ref, tuple | list) else type(ref).__name__
+        raise ParameterError(
+            f"reference must return (y_r, ẏ_r, ÿ_r) (rad, rad/s, rad/s²), got {got} at t={t:g} s"
+        )
+    out = []
+    for name, r in zip(("y_r", "ẏ_r", "ÿ_r"), ref, strict=True):
+        try:
+            a = np.asarray(r, dtype=float)
+        except (TypeError, ValueError):
+            raise ParameterError(
+                f"reference returned {name} = {r!r}, not numbers (rad) at t={t:g} s"
+            ) from None
+        if a.shape != (n,):
+            raise ParameterError(
+                f"reference returned {name} of shape {a.shape}, expected ({n},) at t={t:g} s"
+            )
+        out.append(a)
+    return tuple(out)
+
+
+def default_initial_state(arm: FlexibleArm, reference) -> np.ndarray:
+    """θ(0) = y_r(0), δ(0) = 0, q̇(0) = 0 (docs/model.md, "Initial state"; the paper is silent)."""
+    yr0 = _ref_sample(reference, 0.0, arm.n)[0]
+    if not np.all(np.isfinite(yr0)):
+        raise ParameterError(f"reference: y_r(0) must be finite (rad), got {yr0}")
+    x0 = np.zeros(2 * arm.N)
+    x0[: arm.n] = yr0
+    return x0
+
+
+def _check_step(arm: FlexibleArm, x0: np.ndarray, h: float) -> None:
+    """Warn when the RK4 step cannot follow the fastest mode (ω h > 2; limit ≈ 2.8)."""
+    if arm.N == arm.n:
+        return
+    try:
+        f = arm.natural_frequencies(x0[: arm.n], joints="free")
+    except Exception:  # pragma: no cover - linear algebra on exotic input
+        return
+    wmax = 2 * np.pi * float(f.max())
+    if wmax * h > 2.0:
+        warnings.warn(
+            f"simulate: dt={h:g} s is too coarse for the fastest mode ({wmax / (2 * np.pi):.1f} Hz, "
+            f"ω·dt = {wmax * h:.2f} > 2); RK4 will be inaccurate or unstable",
+            UserWarning,
+            stacklevel=4,
+        )
+
+
+def _tolerance(name: str, value, lo_open: bool, hi: float) -> float:
+    x = v.real("simulate", name, value, "dimensionless" if name == "rtol" else "SI units of x")
+    ok = math.isfinite(x) and (x > 0 if lo_open else x >= 0) and x <= hi
+    if not ok:
+        rng = f"0 < {name} <= {hi:g}" if lo_open else f"0 <= {name} <= {hi:g}"
+        raise ParameterError(f"simulate: {name} must be finite with {rng}, got {name}={x!r}")
+    return x
+
+
+class ClosedLoop:
+    """The sampled-data closed loop of ``arm`` under ``controller``.
+
+    Parameters
+    ----------
+    arm : FlexibleArm
+    controller : a built-in controller or any :class:`~flexarm.control.Controller`
+        Must have ``sample_period`` Ts (s).
+    reference : SinusoidalReference, TabulatedReference or callable t -> (y_r, ẏ_r, ÿ_r);
+        default the paper's ``−cos 2πt`` on every output.  A callable is tabulated at the
+        sample instants (it must be a pure function of t), so built-in controllers stay
+        on the compiled path.
+    disturbance : SinusoidalDisturbance, optional; f_d(t) on the joints (eq. 1).
+    dt : float, optional; RK4 step (s), must divide Ts; default the largest <= 1 ms.
+    x0 : array (2N,), optional; [q, q̇] at t = 0; default θ = y_r(0), δ = 0, rates 0.
+    max_state : float; |x_i| above this stops the run as diverged.
+    integrator, rtol, atol, compiled, metadata, progress : see :func:`flexarm.simulate`.
+
+    Use :meth:`run` for a whole run, or :meth:`reset` and :meth:`step` to advance it
+    sample by sample (:attr:`time`, :attr:`state`, :attr:`status`; :meth:`result` gives
+    what has been run so far).
+    """
+
+    def __init__(
+        self,
+        arm: FlexibleArm,
+        controller,
+        reference=None,
+        *,
+        disturbance: SinusoidalDisturbance | None = None,
+        dt: float | None = None,
+        x0=None,
+        max_state: float = 1e6,
+        integrator: str = "rk4",
+        rtol: float = 1e-9,
+        atol: float = 1e-12,
+        compiled: bool = True,
+        metadata: dict | None = None,
+        progress: bool = False,
+    ) -> None:
+        if not isinstance(arm, FlexibleArm):
+            raise TypeError(f"ClosedLoop: arm must be a FlexibleArm, got {type(arm).__name__}")
+        if not hasattr(controller, "sample_period") or not hasattr(controller, "update"):
+            raise TypeError(
+                "ClosedLoop: controller needs sample_period, init_state and update "
+                "(see flexarm.control.Controller)"
+            )
+        self.arm = arm
+        self.controller = controller
+        self.Ts = Ts = v.positive("simulate", "Ts", controller.sample_period, "s")
+        self.h, self.nsub = _steps(Ts, dt)
+        self.integrator = v.choice("simulate", "integrator", integrator, INTEGRATORS)
+        self.rtol = _tolerance("rtol", rtol, True, 0.1)
+        self.atol = _tolerance("atol", atol, False, 1.0)
+        self.max_state = v.positive("simulate", "max_state", max_state, "SI units of x")
+        if not isinstance(compiled, bool):
+            raise TypeError(f"simulate.compiled must be True or False, got {compiled!r}")
+        self.progress = bool(progress)
+        n, N = arm.n, arm.N
+        if reference is None:
+            reference = SinusoidalReference.paper(n)
+        if isinstance(reference, str) or not (
+            callable(reference) or isinstance(reference, SinusoidalReference)
+        ):
+            raise TypeError(
+                "simulate: reference must be a SinusoidalReference, a TabulatedReference or a "
+                f"callable t -> (y_r, ẏ_r, ÿ_r), got {type(reference).__name__} {reference!r}"
+            )
+        if isinstance(reference, SinusoidalReference | TabulatedReference) and reference.n != n:
+            raise ParameterError(
+                f"simulate: reference has {reference.n} outputs, the arm has {n} links"
+            )
+        if isinstance(reference, TabulatedReference) and not math.isclose(
+            reference.sample_period, Ts, rel_tol=1e-12
+        ):
+            raise ParameterError(
+                f"simulate: the tabulated reference's sample_period ({reference.sample_period} s) "
+                f"must equal the controller's Ts ({Ts} s)"
+            )
+        self.reference = reference
+        self.disturbance = disturbance or SinusoidalDisturbance.none()
+        if not isinstance(self.disturbance, SinusoidalDisturbance):
+            raise TypeError(
+                "simulate: disturbance must be a SinusoidalDisturbance, got "
+                f"{type(self.disturbance).__name__}"
+            )
+        self._dd = self.disturbance.data(n)
+        data = getattr(controller, "data", None)
+        law = getattr(controller, "law", None)
+        can_compile = data is not None and law is not None and is_registered(data)
+        self.compiled = can_compile and compiled and self.integrator == "rk4"
+        if can_compile and compiled and not self.compiled:
+            _warn_once(f"integrator={self.integrator!r} (only 'rk4' is compiled)")
+        elif data is not None and law is not None and compiled and not can_compile:
+            _warn_once(f"the law data {type(data).__name__} is not registered")
+        self._law = law if self.compiled else None
+        if x0 is None:
+            x0 = default_initial_state(arm, reference)
+        else:
+            x0 = v.vector("simulate", "x0", x0, 2 * N, "rad, m, rad/s, m/s")
+            big = np.abs(x0[:n]).max()
+            if big > 2 * np.pi:
+                warnings.warn(
+                    f"simulate: angles are in radians; got {big:g} (did you pass degrees? "
+                    f"{big:g} deg = {np.deg2rad(big):.4g} rad)",
+                    UserWarning,
+                    stacklevel=3,
+                )
+        _check_step(arm, x0, self.h)
+        self._x0 = x0
+        names = arm.coordinate_names
+        self.state_names = tuple(names) + tuple(f"{c}_dot" for c in names)
+        alpha = getattr(controller, "alpha", None)
+        self._C = arm.output_matrix(alpha) if alpha is not None else np.zeros((n, N - n))
+        self._meta = {
+            "flexarm_version": __version__,
+            "controller": repr(controller),
+            "controller_name": _name(controller),
+            "sample_period": Ts,
+            "dt": self.h,
+            "integrator": self.integrator
+            if self.integrator != "solve_ivp"
+            else f"solve_ivp(DOP853, rtol={self.rtol}, atol={self.atol})",
+            "inertia": arm.inertia,
+            "n_links": n,
+            "n_modes": list(arm.n_modes),
+            "tip_shape_values": [md.tip_value.tolist() for md in arm.modes],
+            "alpha": None if alpha is None else [float(a) for a in alpha],
+            "disturbance": repr(self.disturbance),
+            "reference": repr(reference),
+            **(metadata or {}),
+        }
+        self._tab = None  # a callable reference tabulated at the samples (compiled path)
+        self._tab_rows = 0
+        self.reset()
+
+    # ------------------------------------------------------------------ state
+    @property
+    def k(self) -> int:
+        """Samples applied so far."""
+        return self._k
+
+    @property
+    def time(self) -> float:
+        """t_k = k·Ts (s) of the current sample."""
+        return self._k * self.Ts
+
+    @property
+    def state(self) -> LoopState:
+        N = self.arm.N
+        s = self._s
+        s = s.copy() if isinstance(s, np.ndarray) else s
+        return LoopState(self._x[:N].copy(), self._x[N:].copy(), s)
+
+    @property
+    def status(self) -> str:
+        return "ok" if self._status == Status.OK else "diverged"
+
+    @property
+    def message(self) -> str:
+        return self._message
+
+    def reset(self, x0=None) -> ClosedLoop:
+        """Back to t = 0, at ``x0`` (default: the initial state given at construction)."""
+        if x0 is not None:
+            x0 = v.vector("ClosedLoop.reset", "x0", x0, 2 * self.arm.N, "rad, m, rad/s, m/s")
+            self._x0 = x0
+        self._x = self._x0.copy()
+        self._k = 0
+        self._status = Status.OK
+        self._comp = -1
+        self._t_fail = math.nan
+        self._x_fail = self._x.copy()
+        self._k_last = -1
+        self._message = "ok"
+        self._comp_name = None
+        self._cap = 0
+        self._bufs = None
+        self._pydiag: dict[str, list] = {}
+        N = self.arm.N
+        if self.compiled:
+            self._s = _loop.init_law(self.controller.data, self._x, N)
+        else:
+            ref0 = _ref_sample(self.reference, 0.0, self.arm.n)
+            self._s = self.controller.init_state(0.0, self._x[:N].copy(), self._x[N:].copy(), ref0)
+        return self
+
+    # -------------------------------------------------------------- buffers
+    def _ensure(self, rows: int) -> None:
+        if rows <= self._cap:
+            return
+        cap = max(rows, 2 * self._cap, 64)
+        n, N = self.arm.n, self.arm.N
+        law = self._law
+        widths = {
+            "X": 2 * N,
+            "U": n,
+            "YR": n,
+            "YRD": n,
+            "FD": n,
+            "TRUE": law.n_truth if law else 0,
+            "DIAG": law.n_diag if law else 0,
+        }
+        new = {k: np.zeros((cap, w)) for k, w in widths.items()}
+        if self._bufs is not None:
+            for k, a in self._bufs.items():
+                new[k][: a.shape[0]] = a
+        self._bufs = new
+        self._cap = cap
+
+    def _rd(self, rows: int):
+        ref = self.reference
+        if isinstance(ref, SinusoidalReference | TabulatedReference):
+            if isinstance(ref, TabulatedReference) and rows > ref.n_samples:
+                raise ParameterError(
+                    f"simulate: the tabulated reference has {ref.n_samples} rows; this run needs "
+                    f"{rows} (t up to {(rows - 1) * self.Ts:g} s)"
+                )
+            return ref.data()
+        n = self.arm.n
+        if self._tab is None or rows > self._tab.shape[0]:
+            cap = max(rows, 2 * (0 if self._tab is None else self._tab.shape[0]))
+            tab = np.zeros((cap, 3, n))
+            if self._tab is not None:
+                tab[: self._tab_rows] = self._tab[: self._tab_rows]
+            self._tab = tab
+        for k in range(self._tab_rows, rows):
+            y, yd, ydd = _ref_sample(ref, k * self.Ts, n)
+            self._tab[k, 0], self._tab[k, 1], self._tab[k, 2] = y, yd, ydd
+        self._tab_rows = max(self._tab_rows, rows)
+        return table_data(self._tab)
+
+    # ------------------------------------------------------------- stepping
+    def step(self, n_samples: int = 1, *, u=None) -> str:
+        """Advance ``n_samples`` whole controller samples (ZOH, the same RK4 sub-steps as
+        :meth:`run`).  ``u`` (N m) sets the held torque of an
+        :class:`~flexarm.control.ExternalTorque` controller first.  Returns :attr:`status`;
+        stepping a diverged loop is an error (call :meth:`reset`)."""
+        if isinstance(n_samples, bool) or not isinstance(n_samples, int | np.integer):
+            raise TypeError(f"ClosedLoop.step: n_samples must be an integer, got {n_samples!r}")
+        if n_samples < 1:
+            raise ParameterError(f"ClosedLoop.step: n_samples must be >= 1, got {n_samples}")
+        if self._status != Status.OK:
+            raise SimulationError(
+                f"ClosedLoop.step: the loop has diverged ({self._message}); reset() it"
+            )
+        if u is not None:
+            setter = getattr(self.controller, "set_torque", None)
+            if setter is None:
+                raise TypeError(
+                    f"ClosedLoop.step: u= needs an ExternalTorque controller, got {_name(self.controller)}"
+                )
+            setter(u)
+        self._advance(int(n_samples), final=False)
+        return self.status
+
+    def _advance(self, nk: int, final: bool) -> None:
+        k0 = self._k
+        rows = k0 + nk + 1
+        self._ensure(rows)
+        if self.compiled:
+            b = self._bufs
+            out = _loop.run_samples(
+                self.arm.data,
+                self.controller.data,
+                self._rd(rows),
+                self._dd,
+                self._x,
+                self._s,
+                k0,
+                nk,
+                final,
+                self.nsub,
+                self.max_state,
+                b["X"],
+                b["U"],
+                b["YR"],
+                b["YRD"],
+                b["FD"],
+                b["TRUE"],
+                b["DIAG"],
+            )
+            x, s, status, comp, k_last, t_fail, x_fail = out
+            status = Status(int(status))
+        else:
+            x, s, status, comp, k_last, t_fail, x_fail = self._python_samples(k0, nk, final)
+        self._k_last = int(k_last)
+        if status == Status.OK:
+            self._x, self._s = x, s
+            self._k = k0 + nk
+        else:
+            self._status = status
+            self._comp = int(comp)
+            self._t_fail = float(t_fail)
+            self._x_fail = np.asarray(x_fail, dtype=float)
+            self._k = int(k_last)
+            self._x = self._x_fail.copy()
+            self._message = self._fail_message()
+
+    def _fail_message(self) -> str:
+        st = self._status
+        comp = self._comp
+        name = self.state_names[comp] if 0 <= comp < len(self.state_names) else st.component
+        self._comp_name = name or "x"
+        reason = st.message
+        if st == Status.TORQUE_NONFINITE:
+            reason = f"controller {_name(self.controller)} returned a non-finite torque"
+        return f"diverged at t={self._t_fail:.6g} s in component {self._comp_name}: {reason}"
+
+    # ------------------------------------------------------------------ run
+    def run(self, t_final: float) -> SimulationResult:
+        """Run from t = 0 (the initial state) to ``t_final`` (s), an integer multiple of Ts."""
+        Ts = self.Ts
+        T = v.positive("simulate", "t_final", t_final, "s")
+        if T < Ts * (1 - 1e-12):
+            raise ParameterError(f"simulate: t_final must be >= Ts (s), got t_final={T}, Ts={Ts}")
+        K = round(T / Ts)
+        if abs(T / Ts - K) > 1e-9 * max(1.0, T / Ts):
+            raise ParameterError(
+                f"simulate: t_final/Ts must be an integer, got {T / Ts:.10g} "
+                f"(t_final={T!r} s, Ts={Ts!r} s)"
+            )
+        self.reset()
+        self._meta["t_final"] = T
+        self._advance(K, final=True)
+        return self._result()
+
+    def result(self) -> SimulationResult:
+        """The trajectory so far, its last row the current sample (measured, not applied)."""
+        if self._status == Status.OK:
+            x, s, k = self._x.copy(), self._s, self._k
+            s = s.copy() if isinstance(s, np.ndarray) else s
+            self._advance(0, final=True)
+            if self._status == Status.OK:
+                self._x, self._s, self._k = x, s, k
+        self._meta["t_final"] = self._k * self.Ts
+        return self._result()
+
+    def _result(self) -> SimulationResult:
+        m = self._k_last + 1
+        b = self._bufs
+        n = self.arm.n
+        law = self._law
+        if law is not None:
+            cols = law.split(law.diag_layout, b["DIAG"][:m])
+            u_ex = cols.pop("u_ex", b["U"][:m].copy())
+            u_in = cols.pop("u_in", np.zeros((m, n)))
+            cols.pop("B", None)
+            diags = cols
+            if law.n_truth:
+                diags.update(law.split(law.truth_layout, b["TRUE"][:m]))
+        else:
+            diags = {}
+            u_ex = np.array(self._pydiag.get("u_ex", [])).reshape(-1, n)
+            u_in = np.array(self._pydiag.get("u_in", [])).reshape(-1, n)
+            for key, rows in self._pydiag.items():
+                if key in ("u_ex", "u_in"):
+                    continue
+                arr = np.array(rows)
+                diags[key] = arr
+            u_ex = _pad(u_ex, m, b["U"][:m])
+            u_in = _pad(u_in, m, np.zeros((m, n)))
+            diags = {k: _pad(a, m, np.zeros((m, *a.shape[1:]))) for k, a in diags.items()}
+        return _assemble(
+            self.arm,
+            self._C,
+            self.Ts,
+            b["X"][:m].copy(),
+            b["U"][:m].copy(),
+            u_ex,
+            u_in,
+            b["YR"][:m].copy(),
+            b["YRD"][:m].copy(),
+            b["FD"][:m].copy(),
+            diags,
+            self._status,
+            self._comp_name,
+            self._t_fail,
+            self._x_fail if self._status != Status.OK else self._x.copy(),
+            dict(self._meta),
+            self._message,
+        )
+
+    # ----------------------------------------------------- the Python loop
+    def _python_samples(self, k0: int, nk: int, final: bool):
+        arm, ctrl = self.arm, self.controller
+        n, N = arm.n, arm.N
+        Ts, h, nsub = self.Ts, self.h, self.nsub
+        b = self._bufs
+        data = getattr(ctrl, "data", None)
+        cont = bool(getattr(data, "uin_continuous", False))
+        if cont:
+            kdel, kdeld = data.k_delta, data.k_delta_dot
+        else:
+            kdel = kdeld = np.zeros((n, N - n))
+        x = self._x.copy()
+        s = self._s
+        name = _name(ctrl)
+        status, comp, t_fail, x_fail = Status.OK, -1, math.nan, x.copy()
+        k_end = k0 + nk
+        k_last = k_end if final else k_end - 1
+        it = range(k0, k_end + (1 if final else 0))
+        if self.progress:
+            from tqdm.auto import tqdm
+
+            it = tqdm(it, desc=name, unit="sample", leave=False)
+        for k in it:
+            t = k * Ts
+            q, qd = x[:N].copy(), x[N:].copy()
+            ref = _ref_sample(self.reference, t, n)
+            b["X"][k] = x
+            fd = dist_eval(self._dd, t)
+            b["FD"][k] = fd
+            if not all(np.all(np.isfinite(r)) for r in ref):
+                status, k_last, t_fail, x_fail = Status.REFERENCE_NONFINITE, k, t, x.copy()
+                break
+            b["YR"][k], b["YRD"][k] = ref[0], ref[1]
+            try:
+                out = ctrl.update(t, s, q, qd, ref)
+            except SingularInputGainError:
+                status, k_last, t_fail, x_fail = Status.SINGULAR_B, k, t, x.copy()
+                break
+            u, new_state, diag = _check_output(out, name, t, n)
+            if not np.all(np.isfinite(u)):
+                status, k_last, t_fail, x_fail = Status.TORQUE_NONFINITE, k, t, x.copy()
+                break
+            diag = dict(diag or {})
+            u_ex = np.asarray(diag.pop("u_ex", u), dtype=float)
+            u_in = np.asarray(diag.pop("u_in", np.zeros(n)), dtype=float)
+            B = diag.pop("B", None)
+            law = getattr(ctrl, "law", None)
+            if B is not None and law is not None and law.n_truth:
+                qdd, ok = kn.forward_dynamics(q, qd, u + fd, arm.data)
+                diag["true_unknown"] = (
+                    (qdd[:n] + self._C @ qdd[n:]) - np.asarray(B) @ u_ex if ok else np.zeros(n)
+                )
+            # rows of this sample (k may be rewritten by a later step: truncate first)
+            for key in list(self._pydiag):
+                del self._pydiag[key][k:]
+            for key, val in (("u_ex", u_ex), ("u_in", u_in), *diag.items()):
+                rows = self._pydiag.setdefault(key, [])
+                del rows[k:]
+                rows.extend([np.zeros_like(np.atleast_1d(val))] * (k - len(rows)))
+                rows.append(np.atleast_1d(np.asarray(val, dtype=float)).copy())
+            b["U"][k] = u
+            if k == k_end:
+                break
+            u_hold = u_ex if cont else u
+            if self.integrator == "rk4":
+                xn, stt, c, steps, x_ok = _loop.advance(
+                    arm.data, self._dd, x, t, h, nsub, u_hold, kdel, kdeld, cont, self.max_state
+                )
+                tf = (k * nsub + steps + 1) * (Ts / nsub)  # from integers, like t_k
+            else:
+                xn, stt, c, tf, x_ok = _ivp_interval(
+                    arm,
+                    self._dd,
+                    x,
+                    t,
+                    Ts,
+                    u_hold,
+                    kdel,
+                    kdeld,
+                    cont,
+                    self.rtol,
+                    self.atol,
+                    self.max_state,
+                )
+            if stt != Status.OK:
+                status, comp, t_fail, x_fail, k_last = Status(int(stt)), c, tf, x_ok, k
+                break
+            x = xn
+            s = new_state
+        if status == Status.OK:
+            x_fail = x.copy()
+        return x, s, status, comp, k_last, t_fail, x_fail
+
+
+def _pad(a: np.ndarray, m: int, fill: np.ndarray) -> np.ndarray:
+    if a.shape[0] >= m:
+        return a[:m].copy()
+    out = fill.copy()
+    out[: a.shape[0]] = a
+    return out
+
+
+def _check_output(out, name: str, t: float, n: int):
+    """A Python controller's (u, new_state, diagnostics), checked with named errors."""
+    if not isinstance(out, tuple | list) or len(out) != 3:
+        got = f"{len(out)} values" if isinstance(out, tuple | list) else type(out).__name__
+        raise ControllerError(
+            f"{name}.update must return (u, new_state, diagnostics), got {got} at t={t:.6g} s"
+        )
+    u, new_state, diag = out
+    try:
+        u = np.asarray(u, dtype=float)
+    except (TypeError, ValueError):
+        raise ControllerError(
+            f"{name} returned a torque that is not numbers (N·m): {u!r} at t={t:.6g} s"
+        ) from None
+    if u.shape != (n,):
+        raise ControllerError(
+            f"{name} returned a torque of shape {u.shape} at t={t:.6g} s, expected ({n},) (N·m)"
+        )
+    if diag is not None and not isinstance(diag, dict):
+        raise ControllerError(
+            f"{name}.update must return diagnostics as a dict or None, got {type(diag).__name__}"
+        )
+    return u, new_state, diag
+
+
+def _assemble(
+    arm, C, Ts, X, U, u_ex, u_in, YR, YRD, FD, diags, status, comp_name, t_fail, last, meta, msg
+) -> SimulationResult:
+    N = arm.N
+    n = arm.n
+    m = X.shape[0]
+    q = X[:, :N]
+    qd = X[:, N:]
+    y = q[:, :n] + q[:, n:] @ C.T
+    time = np.arange(m) * Ts
+    if status == Status.OK:
+        st, msg, tf, comp_name = "ok", "ok", None, None
+    else:
+        st, tf = "diverged", float(t_fail)
+    return SimulationResult(
+        time=time,
+        q=q,
+        qdot=qd,
+        y=y,
+        y_ref=YR,
+        ydot_ref=YRD,
+        u=U,
+        u_ex=u_ex,
+        u_in=u_in,
+        f_d=FD,
+        diagnostics=diags,
+        status=st,
+        t_fail=tf,
+        message=msg,
+        fail_component=comp_name,
+        last_state=np.asarray(last, dtype=float),
+        coordinate_names=tuple(arm.coordinate_names),
+        metadata=meta,
+    )
+
+
+def _ivp_interval(arm, dd, x, t0, Ts, u_hold, kdel, kdeld, cont, rtol, atol, max_state):
+    from scipy.integrate import solve_ivp
+
+    t1 = t0 + Ts
+    bad = {"mass": False}
+
+    def f(t, xx):
+        if t < t0 - 1e-12 or t > t1 + 1e-12:  # the RHS is only valid on this sample interval
+            raise SimulationError(f"solve_ivp evaluated the RHS at t={t} outside [{t0}, {t1}]")
+        if not np.all(np.isfinite(xx)):
+            bad["mass"] = "stage"
+            return np.zeros_like(xx)
+        rhs, ok = _loop._rhs(arm.data, dd, xx, t, u_hold, kdel, kdeld, cont)
+        if not ok:
+            bad["mass"] = True
+            return np.zeros_like(xx)
+        return rhs
+
+    sol = solve_ivp(f, (t0, t1), x, method="DOP853", rtol=rtol, atol=atol, max_step=Ts)
+    if bad["mass"] == "stage":
+        return x, Status.STAGE_NONFINITE, -1, t1, x
+    if bad["mass"]:
+        return x, Status.MASS_NOT_PD, -1, t1, x
+    if sol.status != 0:
+        return x, Status.STATE_NONFINITE, -1, float(sol.t[-1]), x
+    xn = sol.y[:, -1]
+    st, c = _loop.check_state(xn, max_state)
+    return xn, st, c, t1, x
