@@ -93,75 +93,13 @@ def _build_sample(spec: SweepSpec, i: int):
         return None, ("error", f"{type(exc).__name__}: {exc}")
 
 
-def _window_metrics(res, window) -> dict:
-    """Summary metrics of a SimulationResult over ``window`` (the fallback's RunSummary)."""
-    t = res.time
-    n = res.n
-    sel = (t >= window[0] - 1e-12) & (t <= window[1] + 1e-12)
-    nan = [math.nan] * n
-    if not sel.any():
-        return {"rms_e": nan, "max_abs_e": nan, "max_abs_u": nan, "max_tip_deflection": math.nan}
-    e = res.e[sel]
-    u = res.u[sel]
-    tip = math.nan
-    vals = res.metadata.get("tip_shape_values")
-    if vals is not None:
-        col, w_max = n, 0.0
-        for shape in vals:
-            m = len(shape)
-            if m:
-                w = res.q[sel, col : col + m] @ np.asarray(shape, dtype=float)
-                w_max = max(w_max, float(np.abs(w).max()))
-            col += m
-        tip = w_max
-    return {
-        "rms_e": np.sqrt(np.mean(e**2, axis=0)).tolist(),
-        "max_abs_e": np.abs(e).max(axis=0).tolist(),
-        "max_abs_u": np.abs(u).max(axis=0).tolist(),
-        "max_tip_deflection": tip,
-    }
-
-
 def _batch_summaries(jobs: list[tuple], workers: int) -> list[dict]:
-    """Run ``jobs`` = [(setup, run, window)] and return one summary dict each, in order.
+    """Run ``jobs`` = [(setup, run, window)] on the batch core; one summary dict each.
 
-    The only place that touches the simulator: ``flexarm.simulate_batch(keep="summary")``
-    when the batch core is there, else threads over ``flexarm.sim.simulate``.
+    The only place that touches the simulator: ``flexarm.simulate_batch(keep="summary")``,
+    one call per (t_final, window) group, in input order.
     """
-    import flexarm
-
-    if hasattr(flexarm, "simulate_batch"):
-        return _batch_core(jobs, workers)
-    from ..sim import simulate
-
-    def one(job):
-        setup, run, window = job
-        s = setup.cfg["sim"]
-        res = simulate(
-            setup.arm,
-            setup.controllers[run],
-            setup.reference,
-            t_final=s["t_final"],
-            dt=s["dt"],
-            disturbance=setup.disturbance,
-            integrator=s["integrator"],
-            max_state=s["max_state"],
-        )
-        return {
-            "status": res.status,
-            "t_fail": res.t_fail,
-            "message": res.message,
-            **_window_metrics(res, window),
-        }
-
-    if workers <= 1 or len(jobs) <= 1:
-        return [one(j) for j in jobs]
-    with ThreadPoolExecutor(workers) as pool:
-        return list(pool.map(one, jobs))
-
-
-def _batch_core(jobs: list[tuple], workers: int) -> list[dict]:
-    from flexarm import ClosedLoop, simulate_batch
+    from ..sim import ClosedLoop, simulate_batch
 
     out: list[dict | None] = [None] * len(jobs)
     groups: dict[tuple, list[int]] = {}
@@ -180,6 +118,7 @@ def _batch_core(jobs: list[tuple], workers: int) -> list[dict]:
                     disturbance=setup.disturbance,
                     dt=s["dt"],
                     max_state=s["max_state"],
+                    integrator=s["integrator"],
                 )
             )
         res = simulate_batch(loops, t_final, workers=workers, keep="summary", window=window)
