@@ -57,6 +57,11 @@ def _failed(spec: SweepSpec, i: int, status: str, message: str, n: int) -> list[
     ]
 
 
+#: Building arms and controllers is Python and LAPACK work (the eigenvalue calls are
+#: multithreaded themselves); several threads building at once only contend (measured:
+#: 2 threads building took 1.7x the serial time on the 2-core machine).  Chunks therefore
+#: build one at a time while the other threads' compiled loops run (nogil).
+_BUILD_LOCK = threading.Lock()
 _ARMS: dict = {}
 _ARMS_LOCK = threading.Lock()
 _ARMS_MAX = 16
@@ -139,7 +144,8 @@ def evaluate_samples(spec: SweepSpec, indices, workers: int = 1) -> list[dict]:
     """Records of samples ``indices`` (sample-major, then the spec's run order)."""
     indices = [int(i) for i in indices]
     n = n_outputs(spec)
-    built = [_build_sample(spec, i) for i in indices]
+    with _BUILD_LOCK:  # one build at a time: see _BUILD_LOCK
+        built = [_build_sample(spec, i) for i in indices]
     jobs, owners = [], []
     for i, (setup, _fail) in zip(indices, built, strict=True):
         if setup is None:
