@@ -18,13 +18,15 @@ It is run three ways, in one process, one after the other:
 Figures: wall time, simulations/s, and for the sweeps the share of the workers' time not
 spent inside chunks (scheduling, transfers, idle tails):
 ``1 - busy / (wall * workers)``, where ``busy`` sums the chunks' own run times.
-Targets (issue 7): Dask >= 80 % of the local throughput; local within 10 % of
+BLAS is pinned to one thread (``OPENBLAS_NUM_THREADS=1`` unless set), as Dask does for its
+workers.  Targets (issue 7): Dask >= 80 % of the local throughput; local within 10 % of
 ``simulate_batch`` (building the arms included on both sides).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 
@@ -34,6 +36,10 @@ def main(argv=None) -> int:
     ap.add_argument("--t-final", type=float, default=10.0)
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args(argv)
+    # One BLAS thread per worker, as Dask's nanny sets for its worker processes: the arm
+    # build's eigenvalue calls would otherwise oversubscribe the cores in the threaded run.
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
 
     import flexarm
     from flexarm.sweep import load_sweep, run_sweep

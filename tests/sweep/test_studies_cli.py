@@ -105,3 +105,31 @@ def test_cli_sweep_with_set(tmp_path, capsys):
     assert "2 samples x 2 runs: " in capsys.readouterr().out
     spec = load_sweep(out / "sweep.toml")
     assert spec.cfg["arm"]["hub_inertia"] == 0.2 and spec.cfg["sim"]["t_final"] == 0.3
+
+
+@pytest.mark.slow  # runs one scenario through reproduce (figures, analysis)
+def test_reproduce_studies_links_the_studies_report(tmp_path, monkeypatch):
+    from flexarm import workflows
+
+    calls = {}
+
+    def fake(out, *, quick, workers, progress):
+        calls["args"] = (out, quick)
+        out.mkdir(parents=True)
+        (out / "report.md").write_text(
+            "# Built-in studies\n\n| study | x |\n|---|---|\n| s | 1 |\n"
+        )
+        return {"report": out / "report.md", "studies": {}, "wall_s": 0.0}
+
+    monkeypatch.setattr(st, "run_studies", fake)
+    res = workflows.reproduce(
+        tmp_path,
+        names=["feasible-case1"],
+        progress=False,
+        analysis_points=1,
+        studies=True,
+        quick=True,
+    )
+    assert calls["args"] == (tmp_path / "studies", True)
+    text = res["report"].read_text()
+    assert "[studies/report.md](studies/report.md)" in text and "| s | 1 |" in text
