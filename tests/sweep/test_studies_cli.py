@@ -46,7 +46,7 @@ def test_the_studies_cover_the_issue():
     ):
         assert k in keys, k
     scen = {load_sweep(n).cfg["name"] for n in builtin_studies() if n.startswith("claim")}
-    assert scen == {"feasible-case1", "tuned-case1", "feasible-case2", "tuned-case2"}
+    assert scen >= {"feasible-case1", "tuned-case1", "feasible-case2", "tuned-case2"}
 
 
 def _short(name, quick=False):

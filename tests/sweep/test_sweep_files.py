@@ -95,7 +95,7 @@ def test_distributions_have_their_moments():
 def test_wilson_interval_matches_the_textbook_value():
     lo, hi = wilson(8, 10)  # Wilson (1927) score interval, z = 1.96: [0.4902, 0.9433]
     assert (round(lo, 4), round(hi, 4)) == (0.4902, 0.9433)
-    assert wilson(0, 10)[0] == 0.0 and wilson(10, 10)[1] == pytest.approx(1.0, abs=1e-15)
+    assert wilson(0, 10)[0] == 0.0 and wilson(10, 10)[1] == 1.0
     assert all(math.isnan(x) for x in wilson(0, 0))
 
 
