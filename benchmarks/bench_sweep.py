@@ -17,7 +17,9 @@ It is run three ways, in one process, one after the other:
 
 Figures: wall time, simulations/s, and for the sweeps the share of the workers' time not
 spent inside chunks (scheduling, transfers, idle tails):
-``1 - busy / (wall * workers)``, where ``busy`` sums the chunks' own run times.
+``1 - busy / (wall * workers)``, where ``busy`` sums the chunks' own run times, and the CPU
+time the chunks' threads received per simulation (on a shared machine the CPU share, not
+the scheduling, is what varies between runs).  ``--order dask,local`` swaps the sweeps.
 BLAS is pinned to one thread (``OPENBLAS_NUM_THREADS=1`` unless set), as Dask does for its
 workers.  Targets (issue 7): Dask >= 80 % of the local throughput; local within 10 % of
 ``simulate_batch`` (building the arms included on both sides).
@@ -35,6 +37,9 @@ def main(argv=None) -> int:
     ap.add_argument("--samples", type=int, default=200)
     ap.add_argument("--t-final", type=float, default=10.0)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument(
+        "--order", default="local,dask", help="order of the two sweeps (e.g. dask,local)"
+    )
     args = ap.parse_args(argv)
     # One BLAS thread per worker, as Dask's nanny sets for its worker processes: the arm
     # build's eigenvalue calls would otherwise oversubscribe the cores in the threaded run.
@@ -79,13 +84,19 @@ def main(argv=None) -> int:
 
     from flexarm.sweep import engine
 
-    engine._ARMS.clear()  # same work as above: every arm built again
-    ds = run_sweep(spec, workers=args.workers)
-    local_rate = _line("2. run_sweep local    ", ds, n_sims)
-    engine._ARMS.clear()
-    ds = run_sweep(spec, scheduler="local")
-    dask_rate = _line("3. run_sweep Dask     ", ds, n_sims)
-    print(f"   Dask cluster start-up: {ds.attrs['_startup_s']:.2f} s (not in the wall time)")
+    rates = {}
+    for mode in args.order.split(","):
+        engine._ARMS.clear()  # same work as above: every arm built again
+        if mode == "local":
+            ds = run_sweep(spec, workers=args.workers)
+            rates["local"] = _line("2. run_sweep local    ", ds, n_sims)
+        else:
+            ds = run_sweep(spec, scheduler="local")
+            rates["dask"] = _line("3. run_sweep Dask     ", ds, n_sims)
+            print(
+                f"   Dask cluster start-up: {ds.attrs['_startup_s']:.2f} s (not in the wall time)"
+            )
+    local_rate, dask_rate = rates["local"], rates["dask"]
     print(f"local / simulate_batch: {local_rate / batch_rate:6.1%}  (target >= 90 %)")
     print(f"Dask / local          : {dask_rate / local_rate:6.1%}  (target >= 80 %)")
     return 0
@@ -105,7 +116,8 @@ def _line(label, ds, n_sims) -> float:
     rate = n_sims / wall
     print(
         f"{label}: {wall:7.2f} s  {rate:7.1f} sims/s  {ds.attrs['_n_chunks']} chunks, "
-        f"time outside chunks {lost:6.1%}"
+        f"time outside chunks {lost:6.1%}, CPU {ds.attrs['_cpu_s'] / n_sims * 1e3:.0f} ms/sim "
+        f"({ds.attrs['_cpu_s'] / ds.attrs['_busy_s']:.0%} of the chunks' wall time)"
     )
     return rate
 

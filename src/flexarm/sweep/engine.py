@@ -190,11 +190,11 @@ def evaluate_samples(spec: SweepSpec, indices, workers: int = 1) -> list[dict]:
     return records
 
 
-def timed_chunk(spec: SweepSpec, indices, workers: int = 1) -> tuple[list[dict], float]:
-    """``evaluate_samples`` and the seconds it took where it ran (for the overhead share)."""
-    t = time.perf_counter()
+def timed_chunk(spec: SweepSpec, indices, workers: int = 1) -> tuple[list[dict], tuple]:
+    """``evaluate_samples`` and (wall s, CPU s of this thread) it took where it ran."""
+    t, c = time.perf_counter(), time.thread_time()
     recs = evaluate_samples(spec, indices, workers)
-    return recs, time.perf_counter() - t
+    return recs, (time.perf_counter() - t, time.thread_time() - c)
 
 
 def _short(exc: BaseException) -> str:
@@ -367,7 +367,7 @@ def run_sweep(
     t_start = time.perf_counter()
     executor = _executor(scheduler, n_workers, spec.cfg)
     t0 = time.perf_counter()
-    busy = 0.0
+    busy = cpu = 0.0
     try:
         size = (
             chunk_size
@@ -380,7 +380,8 @@ def run_sweep(
         written = 0
         lost: list[str] = []
         for (a, b), (recs, secs) in executor.map(spec, chunks, lost):
-            busy += secs
+            busy += secs[0]
+            cpu += secs[1]
             if chunk_dir is not None:
                 _write_chunk(chunk_dir, spec.digest(), a, b, recs)
             for r in recs:
@@ -410,6 +411,7 @@ def run_sweep(
     ds = to_dataset(spec, done, wall_s=wall, scheduler=executor.label)
     ds.attrs["_startup_s"] = t0 - t_start
     ds.attrs["_busy_s"] = busy  # seconds spent inside chunks, summed over workers
+    ds.attrs["_cpu_s"] = cpu  # CPU seconds of the threads that ran the chunks
     ds.attrs["_n_workers"] = executor.n_workers
     ds.attrs["_n_chunks"] = len(chunks)
     if out is not None:
