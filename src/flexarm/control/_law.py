@@ -232,18 +232,19 @@ def update(cd, ad, q, qd, yr, ydr, yddr, s):
         return np.zeros(n), np.zeros(n), u_in, s_new, diag, st.SINGULAR_B
     vv = -mv(cd.k2, e2) - e1 + x2d_dot
     est = np.zeros(n)
-    th = np.zeros(P)
+    th = np.empty(0)
     if cd.use_nn:
-        if cd.nn_input == NNIN_Y:
-            z = np.concatenate((y, yd))
-        else:
-            z = np.concatenate((e1, e2))
+        z = np.empty(2 * n)
+        for i in range(n):
+            z[i] = y[i] if cd.nn_input == NNIN_Y else e1[i]
+            z[n + i] = yd[i] if cd.nn_input == NNIN_Y else e2[i]
         th = rbf_eval(z, cd.nn_scale, cd.centers, cd.inv_b2)
-        W = s[n : n + P * n].copy().reshape((P, n))
-        est = np.zeros(n)
+        # est = ω̂ᵀϑ, ω̂ = s[n : n + P n] as a row-major (P, n) matrix
         for j in range(n):
+            acc = 0.0
             for p in range(P):
-                est[j] += W[p, j] * th[p]
+                acc += s[n + p * n + j] * th[p]
+            est[j] = acc
         vv = vv - est
     dhat = np.zeros(n)
     if cd.use_dob:
@@ -265,26 +266,37 @@ def update(cd, ad, q, qd, yr, ydr, yddr, s):
     if cd.use_nn:
         x2h = s[:n]
         zn = yd - x2h
-        W = s[n : n + P * n].copy().reshape((P, n))
         g = e2 + cd.gamma_z * zn
+        # one pass over ω̂ (element by element, the same operations as the matrix form)
         if cd.adapt == ADAPT_EULER:
             x2h_new = x2h + cd.Ts * (est + bu + cd.beta * zn)
-            W_new = W + cd.Ts * cd.gamma * (np.outer(th, g) - cd.xi * W)
+            tg = cd.Ts * cd.gamma
+            for p in range(P):
+                for j in range(n):
+                    w = s[n + p * n + j]
+                    s_new[n + p * n + j] = w + tg * (th[p] * g[j] - cd.xi * w)
         else:
             a = np.exp(-cd.beta * cd.Ts)
             x2h_new = a * x2h + (1.0 - a) / cd.beta * (est + bu + cd.beta * yd)
             gx = cd.gamma * cd.xi
             if gx > 0.0:
                 aw = np.exp(-gx * cd.Ts)
-                W_new = aw * W + (1.0 - aw) / cd.xi * np.outer(th, g)
+                cw = (1.0 - aw) / cd.xi
+                for p in range(P):
+                    for j in range(n):
+                        w = s[n + p * n + j]
+                        s_new[n + p * n + j] = aw * w + cw * (th[p] * g[j])
             else:
-                W_new = W + cd.Ts * cd.gamma * np.outer(th, g)
+                tg = cd.Ts * cd.gamma
+                for p in range(P):
+                    for j in range(n):
+                        s_new[n + p * n + j] = s[n + p * n + j] + tg * (th[p] * g[j])
         s_new[:n] = x2h_new
-        s_new[n : n + P * n] = W_new.reshape(P * n)
         for j in range(n):
             acc = 0.0
             for p in range(P):
-                acc += W[p, j] * W[p, j]
+                w = s[n + p * n + j]
+                acc += w * w
             diag[4 * n + j] = np.sqrt(acc)
     if cd.use_dob:
         zh = s[n + P * n :]

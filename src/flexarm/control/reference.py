@@ -137,7 +137,7 @@ class TabulatedReference:
             raise ParameterError(
                 f"{who}: y must have shape (K + 1, n) (rad), got shape {np.shape(y)}"
             )
-        rows, n = y.shape
+        n = y.shape[1]
         parts = [y]
         for name, a, unit in (("ydot", ydot, "rad/s"), ("yddot", yddot, "rad/s²")):
             if a is None:

@@ -178,7 +178,6 @@ def run_samples(
     one function, so stepping and running give bitwise-identical trajectories.
     """
     N = ad.N
-    n = ad.n
     Ts = cd.Ts
     h = Ts / nsub
     status = OK
