@@ -159,7 +159,7 @@ def test_reference_shape_mismatch_is_named(case1):
     tab = TabulatedReference(np.zeros((10, 2)), sample_period=0.002)
     with pytest.raises(ParameterError, match=r"sample_period \(0\.002 s\) must equal"):
         ClosedLoop(case1.arm, case1.controllers["composite"], tab)
-    with pytest.raises(ParameterError, match="ydot .* must have the shape of y"):
+    with pytest.raises(ParameterError, match=r"ydot .* must have the shape of y"):
         TabulatedReference(np.zeros((10, 2)), np.zeros((9, 2)), sample_period=0.001)
 
 
@@ -240,7 +240,7 @@ def test_batch_bad_inputs_are_named(case1):
         simulate_batch([lp, "x"], 0.3)
     with pytest.raises(ParameterError, match="appears twice"):
         simulate_batch([lp, lp], 0.3)
-    with pytest.raises(ParameterError, match="unknown simulate_batch.keep 'some'"):
+    with pytest.raises(ParameterError, match=r"unknown simulate_batch\.keep 'some'"):
         simulate_batch([lp], 0.3, keep="some")
     with pytest.raises(ParameterError, match=r"n_samples must be >= 1, got 0"):
         lp.step(0)
