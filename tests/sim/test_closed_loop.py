@@ -311,3 +311,23 @@ def test_every_status_has_a_message():
     assert Status.OK.message == "ok"
     msgs = {s.message for s in Status}
     assert len(msgs) == len(Status)
+
+
+def test_the_documented_law_example_runs_compiled(rigid2, tmp_path, monkeypatch):
+    """docs/architecture.md's "How to add a compiled law" block, imported as written."""
+    import importlib
+    import pathlib
+    import re as _re
+
+    text = (pathlib.Path(__file__).parents[2] / "docs" / "architecture.md").read_text("utf-8")
+    block = _re.search(r"## How to add a compiled law.*?```python\n(.*?)```", text, _re.S)
+    (tmp_path / "doc_law_example.py").write_text(block.group(1), encoding="utf-8")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    mod = importlib.import_module("doc_law_example")
+    ctrl = mod.MyController(rigid2, sample_period=0.01, kp=[5.0, 5.0])
+    lp = ClosedLoop(rigid2, ctrl, x0=np.zeros(2 * rigid2.N))
+    assert lp.compiled
+    res = lp.run(0.2)
+    slow = flexarm.simulate(rigid2, ctrl, t_final=0.2, x0=np.zeros(2 * rigid2.N), compiled=False)
+    np.testing.assert_array_equal(res.q, slow.q)
+    np.testing.assert_array_equal(res.u_ex, res.u)
