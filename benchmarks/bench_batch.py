@@ -30,9 +30,8 @@ import sys
 import time
 
 import numpy as np
-from scipy.integrate import solve_ivp
-
 import reference_numpy as ref
+from scipy.integrate import solve_ivp
 
 K12 = np.diag([2.0, 2.0])  # k1 = k2 = diag(2, 2) (feasible-case1)
 BETA, GAMMA, GAMMA_Z, XI, WIDTH = 10.0, 0.5, 10.0, 0.2, 1.0
