@@ -53,7 +53,7 @@ def run_one(
     if figures:
         from .plotting import case_figures, save_figures
 
-        figs = case_figures(results, cfg["case"], title=cfg["name"])
+        figs = case_figures(results, cfg["case"], title=cfg["name"])  # lqr is plotted too
         fig_names = list(figs)
         save_figures(figs, folder / "figures")
         if gif:

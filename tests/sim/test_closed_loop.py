@@ -331,3 +331,30 @@ def test_the_documented_law_example_runs_compiled(rigid2, tmp_path, monkeypatch)
     slow = flexarm.simulate(rigid2, ctrl, t_final=0.2, x0=np.zeros(2 * rigid2.N), compiled=False)
     np.testing.assert_array_equal(res.q, slow.q)
     np.testing.assert_array_equal(res.u_ex, res.u)
+    # a user's law must not leave its type in flexarm's on-disk cache: a fresh process that
+    # cannot import the user's module still loads the cached loop
+    import subprocess
+    import sys
+
+    code = (
+        "import numpy as np, flexarm; from flexarm.control import JointPD; "
+        "arm = flexarm.FlexibleArm(flexarm.paper_arm(n_modes=0)); "
+        "r = flexarm.simulate(arm, JointPD(arm, sample_period=0.01, kp=5.0, kd=1.0), t_final=0.05); "
+        "print(r.status)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip() == "ok"
+
+
+def test_lqr_in_a_scenario_and_its_analysis():
+    from flexarm.experiments.analysis import analyze_setup
+
+    out = flexarm.run_scenario("feasible-case2", {"controller.law": "lqr", "sim.t_final": 0.5})
+    assert list(out) == ["observer", "no_observer", "lqr"]
+    assert out["lqr"].status == "ok"
+    setup = build(load_scenario("feasible-case2", {"controller.law": "lqr"}))
+    la = analyze_setup(setup, np.array([0.0]))["loops"]["lqr"]
+    assert la.rho[0] < 1.0 and np.isnan(la.rho_ideal[0])
+    with pytest.raises(ParameterError, match="controller.law must be one of paper, lqr, got 'pid'"):
+        load_scenario("feasible-case2", {"controller.law": "pid"})

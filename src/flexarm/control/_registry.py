@@ -86,7 +86,7 @@ class _Impl:
 _LAWS: dict[type, _Impl] = {}
 
 
-@njit(cache=True, nogil=True)
+@njit(nogil=True)  # not cached: it is compiled into each caller (see is_cacheable)
 def _no_truth(cd, qdd, u_ex, diag):
     return np.zeros(0)
 
@@ -101,6 +101,18 @@ def register_law(data_type: type, *, init, update, truth=None) -> None:
 def is_registered(data) -> bool:
     """Whether ``data`` is the data of a registered compiled law."""
     return type(data) in _LAWS
+
+
+def is_cacheable(data) -> bool:
+    """Whether the compiled loop may be cached on disk for this law's data type.
+
+    numba's cache index of a function stores the argument types of every specialisation
+    and unpickles them all when it loads: a law type from a user's module would make every
+    later process that cannot import that module fail to load the cache.  So only
+    flexarm's own laws use the cached loop; a user's law gets an uncached twin of it
+    (compiled once per process).
+    """
+    return type(data).__module__.startswith("flexarm.")
 
 
 def _impl_for(cd):
@@ -120,7 +132,7 @@ def law_truth(cd, qdd, u_ex, diag):  # pragma: no cover - see law_init
     raise NotImplementedError
 
 
-@overload(law_init, jit_options={"cache": True})
+@overload(law_init)
 def _ov_init(cd, q, qd):
     impl = _impl_for(cd)
     if impl is None:
@@ -129,7 +141,7 @@ def _ov_init(cd, q, qd):
     return lambda cd, q, qd: f(cd, q, qd)
 
 
-@overload(law_update, jit_options={"cache": True})
+@overload(law_update)
 def _ov_update(cd, ad, q, qd, yr, ydr, yddr, s):
     impl = _impl_for(cd)
     if impl is None:
@@ -138,7 +150,7 @@ def _ov_update(cd, ad, q, qd, yr, ydr, yddr, s):
     return lambda cd, ad, q, qd, yr, ydr, yddr, s: f(cd, ad, q, qd, yr, ydr, yddr, s)
 
 
-@overload(law_truth, jit_options={"cache": True})
+@overload(law_truth)
 def _ov_truth(cd, qdd, u_ex, diag):
     impl = _impl_for(cd)
     if impl is None:
@@ -147,19 +159,36 @@ def _ov_truth(cd, qdd, u_ex, diag):
     return lambda cd, qdd, u_ex, diag: f(cd, qdd, u_ex, diag)
 
 
-@njit(cache=True, nogil=True)
-def py_init(cd, q, qd):
-    """:func:`law_init` callable from Python."""
+def _py_init(cd, q, qd):
     return law_init(cd, q, qd)
 
 
-@njit(cache=True, nogil=True)
-def py_update(cd, ad, q, qd, yr, ydr, yddr, s):
-    """:func:`law_update` callable from Python."""
+def _py_update(cd, ad, q, qd, yr, ydr, yddr, s):
     return law_update(cd, ad, q, qd, yr, ydr, yddr, s)
 
 
-@njit(cache=True, nogil=True)
-def py_truth(cd, qdd, u_ex, diag):
-    """:func:`law_truth` callable from Python."""
+def _py_truth(cd, qdd, u_ex, diag):
     return law_truth(cd, qdd, u_ex, diag)
+
+
+_CACHED = tuple(njit(cache=True, nogil=True)(f) for f in (_py_init, _py_update, _py_truth))
+_UNCACHED = tuple(njit(nogil=True)(f) for f in (_py_init, _py_update, _py_truth))
+
+
+def _pick(cd):
+    return _CACHED if is_cacheable(cd) else _UNCACHED
+
+
+def py_init(cd, q, qd):
+    """:func:`law_init` called from Python."""
+    return _pick(cd)[0](cd, q, qd)
+
+
+def py_update(cd, ad, q, qd, yr, ydr, yddr, s):
+    """:func:`law_update` called from Python."""
+    return _pick(cd)[1](cd, ad, q, qd, yr, ydr, yddr, s)
+
+
+def py_truth(cd, qdd, u_ex, diag):
+    """:func:`law_truth` called from Python."""
+    return _pick(cd)[2](cd, qdd, u_ex, diag)

@@ -73,7 +73,9 @@ def sampled_jacobian(arm: FlexibleArm, ctrl: BuiltinController, theta, nsub: int
     cd, ad = ctrl.data, arm.data
 
     def fmap(z):
-        xn, sn, st = _loop.one_sample(ad, cd, rd, dd, z[:nx].copy(), z[nx:].copy(), 0.0, nsub, 1e12)
+        xn, sn, st = _loop.kernels_for(cd).one_sample(
+            ad, cd, rd, dd, z[:nx].copy(), z[nx:].copy(), 0.0, nsub, 1e12
+        )
         return np.concatenate([xn, sn]), st
 
     for k in range(nx + ns):
@@ -93,7 +95,7 @@ def sampled_jacobian(arm: FlexibleArm, ctrl: BuiltinController, theta, nsub: int
 def continuous_jacobian(arm: FlexibleArm, ctrl: BuiltinController, theta) -> np.ndarray:
     """Jacobian of the continuous-time closed-loop field (forward-Euler laws un-discretised)."""
     theta = np.asarray(theta, dtype=float)
-    if ctrl.adaptation != "euler":
+    if getattr(ctrl, "adaptation", "euler") != "euler":
         ctrl = ctrl.replace(adaptation="euler")
     x, s, rd, dd = _equilibrium(arm, ctrl, theta)
     nx, ns = x.size, s.size
@@ -105,10 +107,10 @@ def continuous_jacobian(arm: FlexibleArm, ctrl: BuiltinController, theta) -> np.
         zm = z0.copy()
         zp[k] += h
         zm[k] -= h
-        fp, ok1 = _loop.closed_loop_field(
+        fp, ok1 = _loop.kernels_for(ctrl.data).closed_loop_field(
             arm.data, ctrl.data, rd, dd, zp[:nx].copy(), zp[nx:].copy(), 0.0
         )
-        fm, ok2 = _loop.closed_loop_field(
+        fm, ok2 = _loop.kernels_for(ctrl.data).closed_loop_field(
             arm.data, ctrl.data, rd, dd, zm[:nx].copy(), zm[nx:].copy(), 0.0
         )
         if not (ok1 and ok2):
@@ -148,19 +150,29 @@ def analyze_controller(
     if theta2_grid is None:
         theta2_grid = np.linspace(-np.pi, np.pi, 13)
     theta2_grid = np.asarray(theta2_grid, dtype=float)
-    ideal = ctrl.replace(compensation="model", input_gain="io", nn=None, k_d2=None, name="ideal")
-    ideal0 = ideal.replace(internal=None, name="ideal_no_uin")
+    variants = [("", ctrl)]
+    if isinstance(ctrl, BuiltinController):  # the ideal laws exist for the backstepping family
+        ideal = ctrl.replace(
+            compensation="model", input_gain="io", nn=None, k_d2=None, name="ideal"
+        )
+        variants += [("_i", ideal), ("_i0", ideal.replace(internal=None, name="ideal_no_uin"))]
     cols = {k: [] for k in ("rho", "rho_i", "rho_i0", "re", "re_i", "re_i0")}
     for th2 in theta2_grid:
         theta = np.zeros(arm.n)
         if arm.n > 1:
             theta[1] = th2
-        for tag, c in (("", ctrl), ("_i", ideal), ("_i0", ideal0)):
+        for tag, c in variants:
             idx = active_states(arm, c)
             cols["rho" + tag].append(_rho(sampled_jacobian(arm, c, theta, nsub), idx))
             cols["re" + tag].append(_maxre(continuous_jacobian(arm, c, theta), idx))
+        if len(variants) == 1:
+            for tag in ("_i", "_i0"):
+                cols["rho" + tag].append(np.nan)
+                cols["re" + tag].append(np.nan)
     notes = []
-    if ctrl.compensation == "nn":
+    if len(variants) == 1:
+        notes.append("ideal and ideal0 apply to the backstepping laws only (n/a here)")
+    if getattr(ctrl, "compensation", None) == "nn":
         notes.append(
             "NN weights enter as states; at ω̂ = 0 their own modes sit at 1 − Ts·γ·ξ (marginal), "
             "so rho >= that value even when the plant loop is stable"

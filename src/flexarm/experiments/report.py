@@ -17,6 +17,7 @@ LABELS = {
     "error": "Error learning",
     "observer": "With observer",
     "no_observer": "Without observer",
+    "lqr": "LQR baseline",
 }
 
 

@@ -11,12 +11,14 @@ import numpy as np
 from ..control import (
     BuiltinController,
     InternalGains,
+    LQRController,
     NNParams,
     RBFNetwork,
     SinusoidalReference,
     composite_learning,
     error_learning,
     grid_centers,
+    lqr_control,
     no_observer,
     observer_control,
     place_internal_poles,
@@ -121,7 +123,28 @@ def build(cfg: dict) -> Setup:
             "no_observer": no_observer(arm, **common),
         }
     assert tuple(controllers) == RUNS[cfg["case"]]
+    if c["law"] == "lqr":
+        controllers["lqr"] = build_lqr(cfg, arm)
     return Setup(cfg, arm, controllers, reference, disturbance)
+
+
+def build_lqr(cfg: dict, arm: FlexibleArm) -> LQRController:
+    """The discrete LQR baseline of a scenario (``controller.law = "lqr"``)."""
+    c = cfg["controller"]
+    w = c["lqr"]
+    n, N = arm.n, arm.N
+    nd = N - n
+    q = [w["q_output"]] * n + [w["q_deflection"]] * nd
+    q += [w["q_output_rate"]] * n + [w["q_deflection_rate"]] * nd
+    return lqr_control(
+        arm,
+        cfg["sim"]["sample_period"],
+        np.array(q, dtype=float),
+        w["r"],
+        alpha=c["alpha"] if w["output"] else None,
+        torque_limit=c["torque_limit"],
+        name="lqr",
+    )
 
 
 def run_setup(setup: Setup, *, progress: bool = False) -> dict[str, SimulationResult]:

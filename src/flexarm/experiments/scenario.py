@@ -58,6 +58,7 @@ SCHEMA: dict[str, Any] = {
         "joints": [1, 2],  # which joints f_d acts on (printed as a scalar; spec §3: both)
     },
     "controller": {
+        "law": "paper",  # paper: the case's two runs | lqr: the same plus a discrete LQR baseline
         "alpha": [0.9, 0.81],  # output redefinition, paper §6
         "k1": [6.0, 60.0],  # 1/s, diagonal (case 1 printed; case 2 files override)
         "k2": [1.0, 30.0],  # 1/s
@@ -86,10 +87,19 @@ SCHEMA: dict[str, Any] = {
         "observer": {
             "k_d2": [5.0, 5.0],  # 1/s, eq. (41)
         },
+        "lqr": {  # controller.law = "lqr": weights of z = [y - y_r, delta, ydot - ydot_r, deltadot]
+            "q_output": 1000.0,  # 1/rad^2
+            "q_deflection": 100.0,  # 1/m^2
+            "q_output_rate": 1.0,  # s^2/rad^2
+            "q_deflection_rate": 1.0,  # s^2/m^2
+            "r": 0.01,  # 1/(N m)^2
+            "output": True,  # true: track y = theta + C delta (alpha); false: the joint angles
+        },
     },
 }
 
 RUNS = {1: ("composite", "error"), 2: ("observer", "no_observer")}
+LAWS = ("paper", "lqr")
 
 
 def _merge(base: dict, new: dict, schema: dict, where: str) -> None:
@@ -210,6 +220,11 @@ def load_scenario(name_or_path: str | Path, overrides: dict | None = None) -> di
         cfg["name"] = path.stem if source != f"builtin:{name_or_path}" else str(name_or_path)
     if cfg["case"] not in RUNS:
         raise ParameterError(f"scenario {cfg['name']}: case must be 1 or 2, got {cfg['case']!r}")
+    if cfg["controller"]["law"] not in LAWS:
+        raise ParameterError(
+            f"scenario {cfg['name']}: controller.law must be one of {', '.join(LAWS)}, "
+            f"got {cfg['controller']['law']!r}"
+        )
     cfg["source"] = source
     return cfg
 

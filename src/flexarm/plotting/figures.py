@@ -51,13 +51,21 @@ class CaseSpec:
 
 CASES: dict[int, CaseSpec] = {
     1: CaseSpec(
-        methods=(("composite", "Composite Learning"), ("error", "Error Learning")),
+        methods=(
+            ("composite", "Composite Learning"),
+            ("error", "Error Learning"),
+            ("lqr", "LQR (linearised model)"),
+        ),
         tracking=("fig4_link1", "fig5_link2"),
         inputs="fig6_inputs",
         extra="fig7_nn_weights",
     ),
     2: CaseSpec(
-        methods=(("observer", "With observer"), ("no_observer", "Without observer")),
+        methods=(
+            ("observer", "With observer"),
+            ("no_observer", "Without observer"),
+            ("lqr", "LQR (linearised model)"),
+        ),
         tracking=("fig8_link1", "fig9_link2"),
         inputs="fig10_inputs",
         extra="fig11_disturbance",

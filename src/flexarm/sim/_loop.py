@@ -12,11 +12,13 @@ law).  Status codes are those of :mod:`flexarm.status`.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
 
 from .. import status as st
-from ..control._registry import law_init, law_truth, law_update
+from ..control._registry import is_cacheable, law_init, law_truth, law_update
 from ..control.reference import ref_eval
 from ..model import _kernels as kn
 from .disturbance import dist_eval
@@ -297,3 +299,20 @@ def closed_loop_field(ad, cd, rd, dd, x, s, t):
     out[N : 2 * N] = qdd
     out[2 * N :] = (s_new - s) / cd.Ts
     return out, ok and cst == OK
+
+
+class _LawKernels(NamedTuple):
+    run_samples: object
+    init_law: object
+    one_sample: object
+    closed_loop_field: object
+
+
+_CACHED = _LawKernels(run_samples, init_law, one_sample, closed_loop_field)
+_UNCACHED = _LawKernels(*(njit(nogil=True)(f.py_func) for f in _CACHED))
+
+
+def kernels_for(cd) -> _LawKernels:
+    """The loop functions for a law's data: cached on disk for flexarm's own laws, an
+    uncached twin for a user's law (see :func:`flexarm.control._registry.is_cacheable`)."""
+    return _CACHED if is_cacheable(cd) else _UNCACHED

@@ -322,7 +322,9 @@ class ClosedLoop:
         self._pydiag: dict[str, list] = {}
         N = self.arm.N
         if self.compiled:
-            self._s = _loop.init_law(self.controller.data, self._x, N)
+            self._s = _loop.kernels_for(self.controller.data).init_law(
+                self.controller.data, self._x, N
+            )
         else:
             ref0 = _ref_sample(self.reference, 0.0, self.arm.n)
             self._s = self.controller.init_state(0.0, self._x[:N].copy(), self._x[N:].copy(), ref0)
@@ -403,7 +405,7 @@ class ClosedLoop:
         self._ensure(rows)
         if self.compiled:
             b = self._bufs
-            out = _loop.run_samples(
+            out = _loop.kernels_for(self.controller.data).run_samples(
                 self.arm.data,
                 self.controller.data,
                 self._rd(rows),
