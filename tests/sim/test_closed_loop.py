@@ -356,5 +356,7 @@ def test_lqr_in_a_scenario_and_its_analysis():
     setup = build(load_scenario("feasible-case2", {"controller.law": "lqr"}))
     la = analyze_setup(setup, np.array([0.0]))["loops"]["lqr"]
     assert la.rho[0] < 1.0 and np.isnan(la.rho_ideal[0])
-    with pytest.raises(ParameterError, match="controller.law must be one of paper, lqr, got 'pid'"):
+    with pytest.raises(
+        ParameterError, match=r"controller\.law must be one of paper, lqr, got 'pid'"
+    ):
         load_scenario("feasible-case2", {"controller.law": "pid"})
