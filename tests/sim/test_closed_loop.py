@@ -360,3 +360,23 @@ def test_lqr_in_a_scenario_and_its_analysis():
         ParameterError, match=r"controller\.law must be one of paper, lqr, got 'pid'"
     ):
         load_scenario("feasible-case2", {"controller.law": "pid"})
+
+
+@pytest.mark.parametrize("name", ["composite", "error"])
+def test_checkpoint_restore_into_a_fresh_loop_leaves_nothing_out(case1, name):
+    """docs/verification.md L4.19: stop at t1, restore the checkpoint (plant, RBF weights,
+    composite-learning memory) into a fresh loop, finish: bitwise the uninterrupted run."""
+    full = _loop(case1, name).run(0.3)
+    a = _loop(case1, name)
+    a.step(137)
+    cp = a.checkpoint()
+    a.step(5)  # moving the original on does not touch the checkpoint
+    b = _loop(case1, name).restore(cp)
+    assert b.k == 137 and b.time == pytest.approx(0.137)
+    b.step(300 - 137)
+    r = b.result()
+    for sig in ("q", "qdot", "u", "y_ref"):
+        assert np.array_equal(getattr(r, sig)[137:], getattr(full, sig)[137:]), sig
+    assert np.array_equal(r.diagnostics["omega_norm"][137:], full.diagnostics["omega_norm"][137:])
+    with pytest.raises(TypeError, match="expected a Checkpoint"):
+        b.restore((1, 2, 3))

@@ -2,7 +2,7 @@
 
 from ..status import Status
 from .batch import RunSummary, simulate_batch, summarize
-from .closed_loop import ClosedLoop, LoopState
+from .closed_loop import Checkpoint, ClosedLoop, LoopState
 from .disturbance import SinusoidalDisturbance
 from .result import SimulationResult
 from .simulator import INTEGRATORS, default_initial_state, simulate

@@ -40,6 +40,14 @@ INTEGRATORS = ("rk4", "solve_ivp")
 _WARNED: set[str] = set()
 
 
+class Checkpoint(NamedTuple):
+    """Everything a closed loop needs to go on from sample ``k`` (see ClosedLoop.checkpoint)."""
+
+    k: int
+    x: np.ndarray
+    controller: Any
+
+
 class LoopState(NamedTuple):
     """State of a closed loop at its current sample: plant ``q``, ``qdot`` and the
     controller's own state (copies)."""
@@ -328,6 +336,25 @@ class ClosedLoop:
         else:
             ref0 = _ref_sample(self.reference, 0.0, self.arm.n)
             self._s = self.controller.init_state(0.0, self._x[:N].copy(), self._x[N:].copy(), ref0)
+        return self
+
+    def checkpoint(self) -> Checkpoint:
+        """The complete state at the current sample: k, the plant state and the controller's
+        state (RBF weights, composite-learning memory, observer state, ...)."""
+        if self._status != Status.OK:
+            raise SimulationError(f"ClosedLoop.checkpoint: the loop has diverged ({self._message})")
+        s = self._s.copy() if isinstance(self._s, np.ndarray) else self._s
+        return Checkpoint(self._k, self._x.copy(), s)
+
+    def restore(self, cp: Checkpoint) -> ClosedLoop:
+        """Go on from a :meth:`checkpoint` (of this loop or of an identical one): stepping on
+        gives bitwise what the uninterrupted loop gives.  Rows before ``cp.k`` are not kept."""
+        if not isinstance(cp, Checkpoint):
+            raise TypeError(f"ClosedLoop.restore: expected a Checkpoint, got {type(cp).__name__}")
+        self.reset()
+        self._k = v.integer("ClosedLoop.restore", "k", cp.k, 0)
+        self._x = v.vector("ClosedLoop.restore", "x", cp.x, 2 * self.arm.N, "rad, m, rad/s, m/s")
+        self._s = cp.controller.copy() if isinstance(cp.controller, np.ndarray) else cp.controller
         return self
 
     # -------------------------------------------------------------- buffers
