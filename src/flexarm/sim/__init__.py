@@ -9,6 +9,7 @@ from .simulator import INTEGRATORS, default_initial_state, simulate
 
 __all__ = [
     "INTEGRATORS",
+    "Checkpoint",
     "ClosedLoop",
     "LoopState",
     "RunSummary",
