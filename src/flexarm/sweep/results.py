@@ -29,7 +29,12 @@ def package_versions() -> dict:
 
 def to_dataset(spec: SweepSpec, done: dict, *, wall_s=None, scheduler=None):
     """The Dataset of a finished sweep; ``done`` maps sample -> its records (any order)."""
-    import xarray as xr
+    try:
+        import xarray as xr
+    except ImportError as exc:  # pragma: no cover - the [sweep] extra brings it
+        raise ImportError(
+            "flexarm sweeps return an xarray.Dataset: pip install 'flexarm[sweep]'"
+        ) from exc
 
     ns, runs = spec.n_samples, list(spec.runs)
     n = None
