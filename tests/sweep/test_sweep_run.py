@@ -203,3 +203,23 @@ def test_run_sweep_bad_arguments(tmp_path):
         run_sweep(small_spec(), resume=True)
     with pytest.raises(ParameterError, match="chunk_size must be an integer >= 1"):
         run_sweep(small_spec(), chunk_size=0)
+
+
+def test_two_key_grid_gives_a_claim_map_with_failed_cells(tmp_path):
+    spec = {
+        "scenario": "feasible-case1",
+        "set": {"sim.t_final": 0.5},
+        "grid": {"sim.sample_period": [0.001, 0.01], "controller.nn.gamma": [0.5, 2.0]},
+        "metrics": {"window": [0.1, 0.5]},
+    }
+    ds = run_sweep(spec, out=tmp_path, workers=2)
+    assert (tmp_path / "figures" / "claim_map.png").stat().st_size > 1000
+    text = (tmp_path / "report.md").read_text()
+    assert "![claim_map.png](figures/claim_map.png)" in text and "Per grid point" in text
+    claim = json.loads((tmp_path / "claim.json").read_text())["claim"]
+    both = claim["outputs"][-1]
+    slow = ds["sim.sample_period"].values == 0.01
+    diverged_both = (ds["status"].values == "diverged").all(axis=1)
+    assert diverged_both[slow].all() and not diverged_both[~slow].any()  # Ts = 10 ms diverges
+    assert both["undecided"] == 2  # no verdict where both runs diverged
+    assert both["decided"] + both["undecided"] == 4
