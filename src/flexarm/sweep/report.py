@@ -126,13 +126,13 @@ def _per_grid_point(spec: SweepSpec, arr: np.ndarray, fn) -> np.ndarray:
 
 
 def _log_ratio_norm(ratio):
-    from matplotlib.colors import TwoSlopeNorm
+    """A colour scale symmetric about ratio 1 (log10 = 0): equal factors, equal colours."""
+    from matplotlib.colors import Normalize
 
     r = ratio[np.isfinite(ratio) & (ratio > 0)]
-    lo = float(np.log10(r.min())) if r.size else -0.5
-    hi = float(np.log10(r.max())) if r.size else 0.5
-    lo, hi = min(lo, -0.05), max(hi, 0.05)
-    return TwoSlopeNorm(vcenter=0.0, vmin=lo, vmax=hi)
+    m = float(np.abs(np.log10(r)).max()) if r.size else 0.5
+    m = max(m, 0.05)
+    return Normalize(vmin=-m, vmax=m)
 
 
 def figures(spec: SweepSpec, ds, folder) -> list[str]:
