@@ -128,6 +128,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--set", action="append", metavar="KEY=VALUE")
     s.add_argument("--points", type=int, default=13, help="θ2 grid points over [-π, π]")
     s.set_defaults(func=_cmd_analyze)
+    from .rig.cli import add_subparsers as add_rig_commands  # replay, identify
+
+    add_rig_commands(sub)
     return p
 
 

@@ -1,0 +1,313 @@
+"""The rig's compiled closed loop: plant + drive + hub friction + sensors + a discrete controller.
+
+Everything here is ``@njit(cache=True, nogil=True)`` so that runs can go in parallel threads.
+
+Plant: the model's ``forward_dynamics`` (any arm, full inertia) with joint torques
+τ = Ktg·k_τ·clip(i, ±i_max) + τ_f.  Fixed-step RK4 with ``nsub`` sub-steps per logged sample,
+the current command held (zero-order hold) over each controller period.
+
+Hub friction (Karnopp, evaluated in every RK4 stage): the viscous part is the model's D1
+(``joint_damping``); here the Coulomb part.  Outside the stick band |ω| >= v_s the friction
+is -F_c sign(ω).  Inside it, the friction torque is the one that makes the hub decelerate
+as θ̈ = -ω/τ_s (τ_s = 4 sub-steps: the band is a stiff but stable velocity sink, so a joint
+that sticks stays at rest instead of creeping); that torque is found from the linearity of
+q̈ in τ (one extra ``forward_dynamics`` per sticking joint) and, where it would exceed
+F_c, saturated at ±F_c (the joint slips).  With several joints in the band the sticking set
+is solved together, joints that saturate being moved to slipping one at a time.
+
+Controller (any discrete linear one, fed y = [θ_h meas (n), θ_t meas (n), reference (n)]):
+u = clip(Cc z + Dc y + u_ff[k], ±u_max); z ← Ac z + Bc y + Bu u.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ..model import _kernels as kn
+
+OK, MASS_NOT_PD, STATE_NONFINITE, STATE_LARGE = 0, 1, 2, 3
+STATUS_MESSAGES = {
+    OK: "ok",
+    MASS_NOT_PD: "mass matrix not positive definite",
+    STATE_NONFINITE: "state not finite",
+    STATE_LARGE: "state beyond max_state",
+}
+
+
+@njit(cache=True, nogil=True)
+def drive_torque(i_cmd, ktg, k_tau, i_max):
+    """Joint torque (N m) of the current-driven motor: Ktg·k_τ·clip(i, ±i_max)."""
+    n = i_cmd.shape[0]
+    tau = np.empty(n)
+    for j in range(n):
+        i = min(max(i_cmd[j], -i_max[j]), i_max[j])
+        tau[j] = ktg[j] * k_tau[j] * i
+    return tau
+
+
+@njit(cache=True, nogil=True)
+def quantise(x, quantum):
+    """Encoder reading: the nearest multiple of ``quantum`` (0: no quantisation)."""
+    if quantum <= 0.0:
+        return x
+    return quantum * math.floor(x / quantum + 0.5)
+
+
+@njit(cache=True, nogil=True)
+def _solve_small(A, b):
+    """Gaussian elimination with partial pivoting for the tiny stick systems (m <= n)."""
+    m = b.shape[0]
+    A = A.copy()
+    b = b.copy()
+    for c in range(m):
+        p = c
+        for r in range(c + 1, m):
+            if abs(A[r, c]) > abs(A[p, c]):
+                p = r
+        if p != c:
+            for k in range(m):
+                A[c, k], A[p, k] = A[p, k], A[c, k]
+            b[c], b[p] = b[p], b[c]
+        for r in range(c + 1, m):
+            f = A[r, c] / A[c, c]
+            for k in range(c, m):
+                A[r, k] -= f * A[c, k]
+            b[r] -= f * b[c]
+    x = np.empty(m)
+    for c in range(m - 1, -1, -1):
+        t = b[c]
+        for k in range(c + 1, m):
+            t -= A[c, k] * x[k]
+        x[c] = t / A[c, c]
+    return x
+
+
+@njit(cache=True, nogil=True)
+def friction_dynamics(q, qd, tau_drive, ad, fc, vs, tau_s):
+    """q̈ with the Karnopp hub friction; returns (q̈, friction torques (n,), ok)."""
+    n = ad.n
+    tau = tau_drive.copy()
+    f = np.zeros(n)
+    band = np.zeros(n, dtype=np.bool_)
+    nb = 0
+    for j in range(n):
+        w = qd[j]
+        if fc[j] <= 0.0:
+            continue
+        if abs(w) >= vs:
+            f[j] = -fc[j] if w > 0 else fc[j]
+            tau[j] += f[j]
+        else:
+            band[j] = True
+            nb += 1
+    a0, ok = kn.forward_dynamics(q, qd, tau, ad)
+    if nb == 0 or not ok:
+        return a0, f, ok
+    # columns of ∂q̈_joint/∂τ_j for the joints in the band
+    N = ad.N
+    H = np.zeros((N, n))  # full columns ∂q̈/∂τ_j (q̈ is affine in τ)
+    e = tau.copy()
+    for j in range(n):
+        if band[j]:
+            e[j] += 1.0
+            a1, ok1 = kn.forward_dynamics(q, qd, e, ad)
+            if not ok1:
+                return a0, f, False
+            e[j] -= 1.0
+            for i in range(N):
+                H[i, j] = a1[i] - a0[i]
+    active = band.copy()
+    fb = np.zeros(n)  # friction of the band joints
+    for _ in range(n):
+        idx = np.empty(nb, dtype=np.int64)
+        m = 0
+        for j in range(n):
+            if active[j]:
+                idx[m] = j
+                m += 1
+        if m == 0:
+            break
+        A = np.empty((m, m))
+        b = np.empty(m)
+        for r in range(m):
+            i = idx[r]
+            acc = a0[i]
+            for j in range(n):
+                if band[j] and not active[j]:
+                    acc += H[i, j] * fb[j]
+            b[r] = -qd[i] / tau_s - acc
+            for c in range(m):
+                A[r, c] = H[i, idx[c]]
+        x = _solve_small(A[:m, :m], b[:m])
+        worst = -1
+        excess = 0.0
+        for r in range(m):
+            fb[idx[r]] = x[r]
+            ex = abs(x[r]) - fc[idx[r]]
+            if ex > excess:
+                excess = ex
+                worst = idx[r]
+        if worst < 0:
+            break
+        fb[worst] = fc[worst] if fb[worst] > 0 else -fc[worst]
+        active[worst] = False
+    qdd = a0.copy()
+    for j in range(n):
+        if band[j]:
+            f[j] = fb[j]
+            for k in range(N):
+                qdd[k] += H[k, j] * fb[j]
+    return qdd, f, True
+
+
+@njit(cache=True, nogil=True)
+def _rhs(x, tau_drive, ad, fc, vs, tau_s):
+    N = ad.N
+    q = x[:N]
+    qd = x[N:]
+    qdd, _, ok = friction_dynamics(q, qd, tau_drive, ad, fc, vs, tau_s)
+    out = np.empty(2 * N)
+    out[:N] = qd
+    out[N:] = qdd
+    return out, ok
+
+
+@njit(cache=True, nogil=True)
+def rk4_step(x, tau_drive, h, ad, fc, vs, tau_s):
+    k1, ok1 = _rhs(x, tau_drive, ad, fc, vs, tau_s)
+    k2, ok2 = _rhs(x + 0.5 * h * k1, tau_drive, ad, fc, vs, tau_s)
+    k3, ok3 = _rhs(x + 0.5 * h * k2, tau_drive, ad, fc, vs, tau_s)
+    k4, ok4 = _rhs(x + h * k3, tau_drive, ad, fc, vs, tau_s)
+    return x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4), ok1 and ok2 and ok3 and ok4
+
+
+@njit(cache=True, nogil=True)
+def _measure(x, n, N, c_sg, c_tip, quantum, use_sg, y):
+    for j in range(n):
+        y[j] = quantise(x[j], quantum[j])
+        s = 0.0
+        for k in range(N):
+            s += (c_sg[j, k] if use_sg else c_tip[j, k]) * x[k]
+        y[n + j] = s
+
+
+@njit(cache=True, nogil=True)
+def _control(z, y, Ac, Bc, Cc, Dc, Bu, umax, uff_k):
+    nu = Cc.shape[0]
+    nz = z.shape[0]
+    u = np.empty(nu)
+    for i in range(nu):
+        s = uff_k[i]
+        for k in range(nz):
+            s += Cc[i, k] * z[k]
+        for k in range(y.shape[0]):
+            s += Dc[i, k] * y[k]
+        u[i] = min(max(s, -umax[i]), umax[i])
+    zn = np.empty(nz)
+    for i in range(nz):
+        s = 0.0
+        for k in range(nz):
+            s += Ac[i, k] * z[k]
+        for k in range(y.shape[0]):
+            s += Bc[i, k] * y[k]
+        for k in range(nu):
+            s += Bu[i, k] * u[k]
+        zn[i] = s
+    return u, zn
+
+
+@njit(cache=True, nogil=True)
+def run_rig(
+    ad, ktg, k_tau, i_max, fc, vs, c_sg, c_tip, quantum, use_sg,
+    Ac, Bc, Cc, Dc, Bu, umax, uff, ref, ratio, nsub, h_log, x0, z0, max_state,
+):  # fmt: skip
+    """Closed loop over ``ref.shape[0]`` logged samples.
+
+    Returns (out (n_log, 5n) = [hub encoder, strain reading, w(L)/L, current cmd, true hub],
+    status, index of the failing sample or -1).
+    """
+    n, N = ad.n, ad.N
+    n_log = ref.shape[0]
+    out = np.full((n_log, 5 * n), np.nan)
+    x = x0.copy()
+    z = z0.copy()
+    y = np.empty(3 * n)
+    ym = np.empty(3 * n)
+    h = h_log / nsub
+    tau_s = 4.0 * h
+    u = np.zeros(n)
+    tau_d = np.zeros(n)
+    for j in range(n_log):
+        if j % ratio == 0:
+            _measure(x, n, N, c_sg, c_tip, quantum, use_sg, y)
+            for i in range(n):
+                y[2 * n + i] = ref[j, i]
+            u, z = _control(z, y, Ac, Bc, Cc, Dc, Bu, umax, uff[j // ratio])
+            tau_d = drive_torque(u, ktg, k_tau, i_max)
+        _measure(x, n, N, c_sg, c_tip, quantum, True, ym)
+        for i in range(n):
+            out[j, i] = ym[i]
+            out[j, n + i] = ym[n + i]
+            s = 0.0
+            for k in range(N):
+                s += c_tip[i, k] * x[k]
+            out[j, 2 * n + i] = s
+            out[j, 3 * n + i] = u[i]
+            out[j, 4 * n + i] = x[i]
+        if j == n_log - 1:
+            break
+        for _ in range(nsub):
+            x, ok = rk4_step(x, tau_d, h, ad, fc, vs, tau_s)
+            if not ok:
+                return out, MASS_NOT_PD, j
+            for k in range(2 * N):
+                if not np.isfinite(x[k]):
+                    return out, STATE_NONFINITE, j
+                if abs(x[k]) > max_state:
+                    return out, STATE_LARGE, j
+    return out, OK, -1
+
+
+@njit(cache=True, nogil=True)
+def run_lumped(Phi, Gam, Ac, Bc, Cc, Dc, Bu, umax, uff, ref, ratio, x0, z0, i_max, ktg_scale):
+    """The rig's own lumped linear model x+ = Φ x + Γ i (per logged sample) in the same loop.
+
+    x = [θ_h, θ_t, θ̇_h, θ̇_t] per stage (stacked stage by stage); outputs as ``run_rig``
+    (no quantisation; the deflection is the model's θ_t in both deflection columns).
+    """
+    n = Gam.shape[1]
+    n_log = ref.shape[0]
+    out = np.full((n_log, 5 * n), np.nan)
+    x = x0.copy()
+    z = z0.copy()
+    y = np.empty(3 * n)
+    u = np.zeros(n)
+    ic = np.zeros(n)
+    for j in range(n_log):
+        if j % ratio == 0:
+            for i in range(n):
+                y[i] = x[4 * i]
+                y[n + i] = x[4 * i + 1]
+                y[2 * n + i] = ref[j, i]
+            u, z = _control(z, y, Ac, Bc, Cc, Dc, Bu, umax, uff[j // ratio])
+            for i in range(n):
+                ic[i] = ktg_scale[i] * min(max(u[i], -i_max[i]), i_max[i])
+        for i in range(n):
+            out[j, i] = x[4 * i]
+            out[j, n + i] = x[4 * i + 1]
+            out[j, 2 * n + i] = x[4 * i + 1]
+            out[j, 3 * n + i] = u[i]
+            out[j, 4 * n + i] = x[4 * i]
+        xn = np.zeros(x.shape[0])
+        for a in range(x.shape[0]):
+            acc = 0.0
+            for b in range(x.shape[0]):
+                acc += Phi[a, b] * x[b]
+            for b in range(n):
+                acc += Gam[a, b] * ic[b]
+            xn[a] = acc
+        x = xn
+    return out, OK, -1

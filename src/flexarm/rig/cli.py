@@ -1,0 +1,64 @@
+"""``flexarm replay`` and ``flexarm identify``: the rig commands of the command line."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+def _cmd_replay(args) -> int:
+    from .data import load_run, resolve
+    from .identify import default_params, load_params
+    from .replay import replay
+
+    path = resolve(args.file)
+    n = load_run(path).n_stages
+    params = load_params(args.params, n) if args.params else default_params(n)
+    res = replay(path, params, Path(args.out), mode="open" if args.open_loop else "closed")
+    f, m, p = res["fit"], res["measured"], res["predicted"]
+
+    def g(x, fmt=".3g"):
+        return "—" if x is None else format(x, fmt)
+
+    print(f"{res['run']} ({res['controller']}), params: {res['params']}, status {res['status']}")
+    print(f"  NRMSE hub {g(f['nrmse_hub_angle'])}  deflection {g(f['nrmse_deflection'])}")
+    for k in ("rise_time", "overshoot", "max_abs_deflection", "steady_state_error", "resonance_hz"):
+        print(f"  {k:20s} measured {g(m[k]):>10s}  predicted {g(p[k]):>10s}")
+    print(f"metrics and overlay written under {args.out}")
+    return 0 if res["status"] == "ok" else 1
+
+
+def _cmd_identify(args) -> int:
+    from .identify import run_identify
+
+    kw = {"max_nfev": args.max_nfev}
+    if args.params:
+        kw["names"] = tuple(x.strip() for x in args.params.split(",") if x.strip())
+    res = run_identify(Path(args.data) if args.data else None, args.train, args.validate,
+                       Path(args.out), **kw)  # fmt: skip
+    ident = res["ident"]
+    for k, v in ident.values.items():
+        lo, hi = ident.ci95[k]
+        print(f"  {k:14s} {v:.4g}  (95 %: {lo:.3g} – {hi:.3g})")
+    print(f"identified.toml and report.md written under {args.out} ({ident.wall_s:.0f} s)")
+    return 0
+
+
+def add_subparsers(sub) -> None:
+    """Add ``replay`` and ``identify`` to an argparse subparsers object."""
+    s = sub.add_parser(
+        "replay", help="replay a recorded Quanser 2DSFL run in closed loop: metrics and overlay"
+    )
+    s.add_argument("file", help="a run file (.mat), an fsf folder, or a shipped run's name")
+    s.add_argument("--params", help="identified.toml (default: the identified values shipped)")
+    s.add_argument("--out", default="results/replay", help="output folder")
+    s.add_argument("--open-loop", action="store_true",
+                   help="drive the model with the logged commanded current instead")  # fmt: skip
+    s.set_defaults(func=_cmd_replay)
+    s = sub.add_parser("identify", help="identify the rig's parameters from measured runs")
+    s.add_argument("--data", help="data folder (default: the data shipped with flexarm)")
+    s.add_argument("--train", nargs="*", default=[], metavar="FILE", help="training runs")
+    s.add_argument("--validate", nargs="*", default=[], metavar="FILE", help="left-out runs")
+    s.add_argument("--out", default="results/identify", help="output folder")
+    s.add_argument("--params", help="comma-separated parameters to fit (default: all six)")
+    s.add_argument("--max-nfev", type=int, default=60, help="most residual evaluations")
+    s.set_defaults(func=_cmd_identify)

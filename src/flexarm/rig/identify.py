@@ -1,0 +1,440 @@
+"""Output-error identification of the rig's uncertain parameters from measured runs.
+
+The residual of a training run is the simulated minus the measured hub angle and deflection
+(every 5th logged sample, 10 ms), each divided by the measured signal's range and by the
+square root of its length (every run and channel weighs the same).  The parameters are
+fitted in log space (all are positive) by :func:`scipy.optimize.least_squares` (trust-region
+reflective, forward-difference Jacobian); the simulations of the runs go in parallel threads
+(the compiled loop releases the GIL).
+
+Confidence intervals: cov(log p) = (JᵀJ)⁻¹ s² with s² = Σr²/(m − p) at the optimum, 95 %
+as exp(log p ± 1.96 σ).  The residuals are correlated in time (m counts samples, not
+independent errors), so these intervals are optimistic; they rank how well each parameter is
+determined rather than bound it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+from .. import _io
+from ..errors import ParameterError
+from .data import RigDataError, Run, load_run, resolve
+from .presets import RigParams, quanser_stage1, quanser_two_stage
+from .replay import compare, nrmse, overlay_figure, simulate_lumped, simulate_run, write_json
+
+try:  # Python 3.11+
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+#: name: (unit, lower, upper bound) of the identified parameters
+PARAMETERS = {
+    "ei_factor": ("dimensionless", 0.3, 3.0),
+    "tip_inertia": ("kg·m²", 0.01, 0.6),
+    "viscous": ("N·m·s/rad", 0.01, 20.0),
+    "coulomb": ("N·m", 1e-3, 3.0),
+    "damping_ratio": ("dimensionless", 1e-4, 0.3),
+    "torque_factor": ("dimensionless", 0.3, 3.0),
+}
+DEFAULT_PARAMETERS = tuple(PARAMETERS)
+DEFAULT_TRAIN = (
+    "lqg_step_20deg_run01",
+    "lqg_step_neg_10deg_run01",
+    "hinf_step_neg_20deg_run01",
+    "hinf_step_10deg_run01",
+)
+DEFAULT_VALIDATE = (
+    "lqg_step_neg_20deg_run01",
+    "lqg_step_10deg_run01",
+    "lqg_step_0deg_run02",
+    "hinf_step_20deg_run01",
+    "hinf_step_neg_10deg_run01",
+    "hinf_step_0deg_run02",
+)
+DECIMATE = 5
+SHIPPED = Path(__file__).parent / "identified"
+
+
+def values_of(p: RigParams) -> dict[str, float]:
+    """The identified quantities of stage 1 as they stand in ``p``."""
+    lk = p.arm.links[0]
+    base = quanser_stage1() if p.n_joints == 1 else quanser_two_stage()
+    tip = (
+        p.arm.payload_inertia
+        if p.n_joints == 1
+        else quanser_stage1().arm.payload_inertia + p.housing_inertia - base.housing_inertia
+    )
+    return {
+        "ei_factor": lk.flexural_rigidity / base.arm.links[0].flexural_rigidity,
+        "tip_inertia": tip,
+        "viscous": lk.joint_damping,
+        "coulomb": p.coulomb[0],
+        "damping_ratio": lk.damping_ratio,
+        "torque_factor": p.torque_factor[0],
+    }
+
+
+def apply(p: RigParams, values: dict[str, float]) -> RigParams:
+    """``p`` with stage-1 quantities set from ``values`` (names of :data:`PARAMETERS`).
+
+    ``ei_factor`` multiplies the datasheet EI of link 1; on the two-stage arm ``tip_inertia``
+    (the stage-1 tip load's inertia about the tip) moves the housing inertia by its change.
+    """
+    unknown = set(values) - set(PARAMETERS)
+    if unknown:
+        raise ParameterError(
+            f"identification parameter(s) {sorted(unknown)} unknown; known: {list(PARAMETERS)}"
+        )
+    two = p.n_joints == 2
+    base = quanser_two_stage() if two else quanser_stage1()
+    link = p.arm.links[0]
+    kw = {}
+    if "ei_factor" in values:
+        kw["flexural_rigidity"] = base.arm.links[0].flexural_rigidity * values["ei_factor"]
+    if "viscous" in values:
+        kw["joint_damping"] = values["viscous"]
+    if "damping_ratio" in values:
+        kw["damping_ratio"] = values["damping_ratio"]
+    links = (dataclasses.replace(link, **kw), *p.arm.links[1:])
+    arm = dataclasses.replace(p.arm, links=links)
+    rkw = {}
+    if "tip_inertia" in values:
+        if two:
+            j0 = quanser_stage1().arm.payload_inertia
+            rkw["housing_inertia"] = base.housing_inertia + values["tip_inertia"] - j0
+        else:
+            arm = dataclasses.replace(arm, payload_inertia=values["tip_inertia"])
+    if "coulomb" in values:
+        rkw["coulomb"] = (values["coulomb"], *p.coulomb[1:])
+    if "torque_factor" in values:
+        rkw["torque_factor"] = (values["torque_factor"], *p.torque_factor[1:])
+    return dataclasses.replace(p, arm=arm, **rkw)
+
+
+# ---------------------------------------------------------------------- TOML I/O
+def _toml_value(v) -> str:
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int | float):
+        return "nan" if not math.isfinite(v) else repr(float(v))
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(type(v))
+
+
+def to_toml(doc: dict) -> str:
+    lines = []
+    top = {k: v for k, v in doc.items() if not isinstance(v, dict)}
+    for k, v in top.items():
+        lines.append(f"{k} = {_toml_value(v)}")
+    for sec, body in doc.items():
+        if isinstance(body, dict):
+            lines.append(f"\n[{sec}]")
+            for k, v in body.items():
+                if isinstance(v, dict):
+                    inner = ", ".join(f"{a} = {_toml_value(b)}" for a, b in v.items())
+                    lines.append(f'"{k}" = {{ {inner} }}')
+                else:
+                    lines.append(f'"{k}" = {_toml_value(v)}')
+    return "\n".join(lines) + "\n"
+
+
+def load_params(path: str | Path, n_stages: int = 1) -> RigParams:
+    """Parameters from an ``identified.toml`` (its ``[parameters]`` table applied to the
+    datasheet preset of ``n_stages`` stages)."""
+    path = Path(path)
+    if not path.is_file():
+        raise RigDataError(f"parameter file {str(path)!r} does not exist")
+    try:
+        doc = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise RigDataError(f"parameter file {str(path)!r} is not valid TOML: {exc}") from None
+    vals = doc.get("parameters")
+    if not isinstance(vals, dict) or not vals:
+        raise RigDataError(f"parameter file {str(path)!r} has no [parameters] table")
+    for k, v in vals.items():
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            raise RigDataError(f"parameter file {str(path)!r}: {k} must be a number, got {v!r}")
+    base = quanser_two_stage() if n_stages == 2 else quanser_stage1()
+    p = apply(base, {k: float(v) for k, v in vals.items()})
+    return dataclasses.replace(p, name=f"identified ({path.name})")
+
+
+def default_params(n_stages: int = 1) -> RigParams:
+    """The identified parameters shipped with flexarm (datasheet preset if none ship)."""
+    f = SHIPPED / "identified.toml"
+    if f.is_file():
+        p = load_params(f, n_stages)
+        return dataclasses.replace(p, name="identified (shipped)")
+    return quanser_two_stage() if n_stages == 2 else quanser_stage1()
+
+
+# ---------------------------------------------------------------------- fitting
+def _runs(items) -> list[Run]:
+    return [x if isinstance(x, Run) else load_run(resolve(x)) for x in items]
+
+
+def _residual(run: Run, p: RigParams, t_final: float | None) -> np.ndarray:
+    pred = simulate_run(run, p, t_final=t_final)
+    k = pred.time.size
+    parts = []
+    for meas, sim in (
+        (run.hub[:k, 0], pred.hub[:, 0]),
+        (run.deflection[:k, 0], pred.deflection[:, 0]),
+    ):
+        m, s = meas[::DECIMATE], sim[::DECIMATE]
+        rng = max(float(np.ptp(m)), 1e-6)
+        r = (s - m) / rng / math.sqrt(m.size)
+        if not pred.ok or not np.all(np.isfinite(r)):
+            r = np.where(np.isfinite(r), r, 1.0)
+            r = np.maximum(np.abs(r), 1.0 / math.sqrt(m.size))
+        parts.append(r)
+    return np.concatenate(parts)
+
+
+@dataclasses.dataclass
+class Identification:
+    params: RigParams
+    names: tuple[str, ...]
+    values: dict[str, float]
+    initial: dict[str, float]
+    sigma_log: dict[str, float]
+    ci95: dict[str, tuple[float, float]]
+    cost: float
+    nfev: int
+    wall_s: float
+    train: tuple[str, ...]
+    train_fit: dict[str, dict]
+    message: str
+
+
+def identify(
+    train,
+    *,
+    base: RigParams | None = None,
+    names=DEFAULT_PARAMETERS,
+    initial: dict[str, float] | None = None,
+    t_final: float | None = None,
+    workers: int | None = None,
+    max_nfev: int = 60,
+) -> Identification:
+    """Fit ``names`` on the training runs (paths, names or :class:`Run`)."""
+    train = list(train)
+    if not train:
+        raise ParameterError("identify: the training list is empty (give at least one run)")
+    runs = _runs(train)
+    if any(r.n_stages != 1 for r in runs):
+        raise ParameterError("identify: training runs must be stage-1 step runs (one stage)")
+    names = tuple(names)
+    unknown = [n for n in names if n not in PARAMETERS]
+    if unknown or not names:
+        raise ParameterError(f"identify: unknown parameters {unknown}; known: {list(PARAMETERS)}")
+    base = quanser_stage1() if base is None else base
+    start = values_of(base)
+    start["coulomb"] = max(start["coulomb"], 0.1)
+    start.update(initial or {})
+    lo = np.log([PARAMETERS[n][1] for n in names])
+    hi = np.log([PARAMETERS[n][2] for n in names])
+    x0 = np.clip(np.log([start[n] for n in names]), lo + 1e-9, hi - 1e-9)
+    workers = workers or min(len(runs), os.cpu_count() or 1)
+    pool = ThreadPoolExecutor(max_workers=workers)
+
+    def params_at(x):
+        return apply(base, dict(zip(names, np.exp(x).tolist(), strict=True)))
+
+    def fun(x):
+        p = params_at(x)
+        return np.concatenate(list(pool.map(lambda r: _residual(r, p, t_final), runs)))
+
+    from scipy.optimize import least_squares
+
+    t0 = time.perf_counter()
+    try:
+        res = least_squares(fun, x0, bounds=(lo, hi), diff_step=1e-3, x_scale=1.0,
+                            max_nfev=max_nfev, method="trf")  # fmt: skip
+    finally:
+        pool.shutdown()
+    wall = time.perf_counter() - t0
+    m, q = res.fun.size, len(names)
+    s2 = float(res.fun @ res.fun) / max(1, m - q)
+    J = res.jac
+    try:
+        cov = np.linalg.inv(J.T @ J) * s2
+        sig = np.sqrt(np.clip(np.diag(cov), 0, None))
+    except np.linalg.LinAlgError:
+        sig = np.full(q, np.inf)
+    vals = dict(zip(names, np.exp(res.x).tolist(), strict=True))
+    p = dataclasses.replace(params_at(res.x), name="identified")
+    fits = {}
+    for r in runs:
+        pr = simulate_run(r, p, t_final=t_final)
+        k = pr.time.size
+        fits[r.name] = {
+            "nrmse_hub_angle": nrmse(pr.hub[:, 0], r.hub[:k, 0]),
+            "nrmse_deflection": nrmse(pr.deflection[:, 0], r.deflection[:k, 0]),
+        }
+    return Identification(
+        params=p,
+        names=names,
+        values=vals,
+        initial={n: float(start[n]) for n in names},
+        sigma_log=dict(zip(names, sig.tolist(), strict=True)),
+        ci95={
+            n: (float(np.exp(res.x[i] - 1.96 * sig[i])), float(np.exp(res.x[i] + 1.96 * sig[i])))
+            for i, n in enumerate(names)
+        },
+        cost=float(res.cost),
+        nfev=int(res.nfev),
+        wall_s=wall,
+        train=tuple(r.name for r in runs),
+        train_fit=fits,
+        message=str(res.message),
+    )
+
+
+def identified_toml(ident: Identification) -> str:
+    doc = {
+        "preset": "quanser_stage1",
+        "note": "flexarm identify: output-error fit of stage-1 parameters; 95 % intervals "
+        "from (J^T J)^-1 s^2 (optimistic: residuals are correlated in time)",
+        "train": list(ident.train),
+        "parameters": dict(ident.values),
+        "units": {n: PARAMETERS[n][0] for n in ident.names},
+        "initial": dict(ident.initial),
+        "ci95": {n: {"low": lo, "high": hi} for n, (lo, hi) in ident.ci95.items()},
+        "sigma_log": dict(ident.sigma_log),
+        "fit": {"cost": ident.cost, "nfev": ident.nfev, "wall_s": ident.wall_s,
+                **{f"{r}.{k}": v for r, f in ident.train_fit.items() for k, v in f.items()}},
+    }  # fmt: skip
+    return to_toml(doc)
+
+
+# ---------------------------------------------------------------------- report
+METRICS = ("rise_time", "overshoot", "max_abs_deflection", "steady_state_error", "resonance_hz")
+FITS = ("nrmse_hub_angle", "nrmse_deflection")
+
+
+def _fmt(x, nd=3):
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "—"
+    return f"{x:.{nd}g}" if abs(x) < 1e4 else f"{x:.3e}"
+
+
+def compare_models(run: Run, identified: RigParams, datasheet: RigParams | None = None) -> dict:
+    datasheet = datasheet or (quanser_two_stage() if run.n_stages == 2 else quanser_stage1())
+    return {
+        "datasheet": compare(run, simulate_run(run, datasheet)),
+        "identified": compare(run, simulate_run(run, identified)),
+        "lumped": compare(run, simulate_lumped(run)),
+    }
+
+
+def report(ident: Identification, validate, out: Path | None = None, figures: bool = True) -> dict:
+    """Compare datasheet, identified and the rig's lumped model on ``validate`` runs."""
+    runs = _runs(validate)
+    res = {}
+    for r in runs:
+        res[r.name] = compare_models(r, ident.params)
+        if out is not None and figures and r.n_stages == 1:
+            overlay_figure(
+                r,
+                [simulate_run(r, ident.params), simulate_lumped(r)],
+                Path(out) / "figures" / f"{r.name}.png",
+            )
+    return res
+
+
+def report_markdown(ident: Identification, comp: dict) -> str:
+    L = ["# Identification of the Quanser 2DSFL stage 1 (flexarm identify)", ""]
+    L.append(f"Training runs: {', '.join(ident.train)}; {ident.nfev} evaluations, "
+             f"{ident.wall_s:.0f} s; {ident.message}")  # fmt: skip
+    L += [
+        "",
+        "| parameter | unit | datasheet / start | identified | 95 % interval |",
+        "|---|---|---|---|---|",
+    ]
+    for n in ident.names:
+        lo, hi = ident.ci95[n]
+        L.append(f"| {n} | {PARAMETERS[n][0]} | {_fmt(ident.initial[n], 4)} | "
+                 f"{_fmt(ident.values[n], 4)} | {_fmt(lo, 3)} – {_fmt(hi, 3)} |")  # fmt: skip
+    L += ["", "## Left-out runs", "",
+          "Absolute error of each predicted metric against the measured one, and the fit NRMSE "
+          "(lower is better); **bold**: the best of the three models.", ""]  # fmt: skip
+    wins = {k: [0, 0] for k in (*FITS, *METRICS)}
+    for name, c in comp.items():
+        L += [f"### {name}", "", "| quantity | measured | datasheet | identified | lumped (rig) |",
+              "|---|---|---|---|---|"]  # fmt: skip
+        for k in FITS:
+            vals = [c[m]["fit"].get(k) for m in ("datasheet", "identified", "lumped")]
+            L.append(_row(k, None, vals))
+            _count(wins, k, vals)
+        for k in METRICS:
+            meas = c["identified"]["measured"][k]
+            vals = [
+                None if (meas is None or c[m]["predicted"][k] is None)
+                else abs(c[m]["predicted"][k] - meas)
+                for m in ("datasheet", "identified", "lumped")
+            ]  # fmt: skip
+            preds = [c[m]["predicted"][k] for m in ("datasheet", "identified", "lumped")]
+            L.append(_row(f"{k} (pred; abs err)", meas, vals, preds))
+            _count(wins, k, vals)
+        L.append("")
+    L += ["## Identified vs the rig's lumped model over the left-out runs", "",
+          "| quantity | identified better | lumped better |", "|---|---|---|"]  # fmt: skip
+    for k, (a, b) in wins.items():
+        L.append(f"| {k} | {a} | {b} |")
+    return "\n".join(L) + "\n"
+
+
+def _row(k, meas, vals, preds=None):
+    finite = [v for v in vals if v is not None]
+    best = min(finite) if finite else None
+    cells = []
+    for i, v in enumerate(vals):
+        s = _fmt(v) if preds is None else f"{_fmt(preds[i])}; {_fmt(v)}"
+        cells.append(f"**{s}**" if v is not None and v == best else s)
+    return f"| {k} | {_fmt(meas)} | " + " | ".join(cells) + " |"
+
+
+def _count(wins, k, vals):
+    ident, lump = vals[1], vals[2]
+    if ident is None or lump is None:
+        return
+    if ident < lump:
+        wins[k][0] += 1
+    elif lump < ident:
+        wins[k][1] += 1
+
+
+def run_identify(data: Path | None, train, validate, out: Path, **kw) -> dict:
+    """``flexarm identify``: fit, write ``identified.toml``, ``report.md``, ``report.json``."""
+    train = list(train)
+    validate = list(validate or [])
+    if not train:
+        raise ParameterError("identify: --train is empty (give at least one run)")
+    tr = [resolve(x, data) for x in train]
+    va = [resolve(x, data) for x in validate]
+    overlap = {p.resolve() for p in tr} & {p.resolve() for p in va}
+    if overlap:
+        raise ParameterError(
+            "identify: the training and validation lists overlap: "
+            + ", ".join(sorted(p.name for p in overlap))
+        )
+    ident = identify(tr, **kw)
+    out = Path(out)
+    _io.write_text(out / "identified.toml", identified_toml(ident))
+    comp = report(ident, va, out) if va else {}
+    _io.write_text(out / "report.md", report_markdown(ident, comp))
+    write_json(out / "report.json", {"train": list(ident.train), "values": ident.values,
+                                     "ci95": ident.ci95, "validation": comp})  # fmt: skip
+    return {"ident": ident, "comparison": comp}

@@ -1,0 +1,146 @@
+"""Replay metrics by hand; identification recovers known parameters; named input errors."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+
+import numpy as np
+import pytest
+
+from flexarm.cli import main
+from flexarm.errors import ParameterError
+from flexarm.rig import data_dir, load_run, quanser_stage1
+from flexarm.rig import identify as idf
+from flexarm.rig.data import RigDataError, Run
+from flexarm.rig.replay import dominant_frequency, nrmse, simulate_run, step_metrics
+
+
+def test_nrmse_and_step_metrics_by_hand():
+    meas = np.array([0.0, 1.0, 2.0, 3.0])
+    assert nrmse(meas + 0.3, meas) == pytest.approx(0.1)
+    t = np.arange(0, 4, 0.002)
+    ref = np.where(t >= 0.1, 0.2, 0.0)
+    tau = 0.25
+    y = np.where(t >= 0.1, 0.2 * (1 - np.exp(-(t - 0.1) / tau)), 0.0)
+    m = step_metrics(t, ref, y, np.zeros_like(t))
+    assert m["rise_time"] == pytest.approx(tau * math.log(9), abs=0.004)
+    assert m["overshoot"] == 0.0
+    assert m["steady_state_error"] == pytest.approx(0.2 * np.exp(-3.65 / tau), abs=1e-6)
+    # an underdamped tip angle: overshoot exp(-ζπ/√(1-ζ²)); ringing deflection at 1.8 Hz
+    z, wn = 0.2, 2 * math.pi * 1.0
+    wd = wn * math.sqrt(1 - z * z)
+    s = t - 0.1
+    yy = np.where(
+        s >= 0,
+        0.2
+        * (1 - np.exp(-z * wn * s) * (np.cos(wd * s) + z / math.sqrt(1 - z * z) * np.sin(wd * s))),
+        0.0,
+    )
+    defl = np.where(s >= 0, 0.01 * np.exp(-0.5 * s) * np.sin(2 * math.pi * 1.8 * s), 0.0)
+    m = step_metrics(t, ref, yy - defl, defl)
+    assert m["overshoot"] == pytest.approx(
+        100 * math.exp(-z * math.pi / math.sqrt(1 - z * z)), rel=1e-3
+    )
+    assert m["resonance_hz"] == pytest.approx(1.8, abs=0.02)
+    assert m["max_abs_deflection"] == pytest.approx(float(np.abs(defl).max()))
+    assert dominant_frequency(np.sin(2 * math.pi * 3.3 * t), 0.002) == pytest.approx(3.3, abs=0.005)
+
+
+def _synthetic(true: dict, t_final: float = 2.0) -> Run:
+    """A run made by flexarm itself: the LQG closed loop on a logged reference, true params."""
+    real = load_run(data_dir() / "steps" / "lqg_step_20deg_run01.mat")
+    p = idf.apply(quanser_stage1(), true)
+    pred = simulate_run(real, p, t_final=t_final)
+    k = pred.time.size
+    return Run(
+        name="synthetic_lqg", layout="step", controller="lqg", time=real.time[:k],
+        reference=real.reference[:k], hub=pred.hub, deflection=pred.deflection,
+    )  # fmt: skip
+
+
+def test_identification_recovers_known_parameters(figures):
+    true = {"ei_factor": 1.25, "coulomb": 0.3}
+    run = _synthetic(true)
+    ident = idf.identify([run], names=("ei_factor", "coulomb"), initial={"ei_factor": 1.0,
+                         "coulomb": 0.1}, max_nfev=30)  # fmt: skip
+    for k, v in true.items():
+        figures.record(f"synthetic_recovered_{k}", ident.values[k])
+        assert ident.values[k] == pytest.approx(v, rel=0.02)
+        lo, hi = ident.ci95[k]
+        assert lo <= ident.values[k] <= hi
+    assert ident.train_fit["synthetic_lqg"]["nrmse_hub_angle"] < 1e-3
+
+
+def test_identified_toml_round_trip(tmp_path):
+    vals = {"ei_factor": 1.2, "tip_inertia": 0.09, "viscous": 3.0, "coulomb": 0.2,
+            "damping_ratio": 0.02, "torque_factor": 0.95}  # fmt: skip
+    ident = idf.Identification(
+        params=idf.apply(quanser_stage1(), vals), names=tuple(vals), values=vals,
+        initial=vals, sigma_log=dict.fromkeys(vals, 0.1), ci95={k: (v * 0.9, v * 1.1) for k, v in vals.items()},
+        cost=0.0, nfev=1, wall_s=0.0, train=("a",), train_fit={}, message="",
+    )  # fmt: skip
+    f = tmp_path / "identified.toml"
+    f.write_text(idf.identified_toml(ident))
+    p = idf.load_params(f)
+    got = idf.values_of(p)
+    for k, v in vals.items():
+        assert got[k] == pytest.approx(v, rel=1e-12)
+    # the two-stage arm gets the stage-1 values, its tip inertia through the housing
+    p2 = idf.load_params(f, 2)
+    assert idf.values_of(p2)["tip_inertia"] == pytest.approx(0.09, rel=1e-12)
+    assert p2.arm.links[0].flexural_rigidity == pytest.approx(p.arm.links[0].flexural_rigidity)
+
+
+def test_bad_identification_inputs(tmp_path):
+    with pytest.raises(ParameterError, match="training list is empty"):
+        idf.identify([])
+    with pytest.raises(ParameterError, match="empty"):
+        idf.run_identify(None, [], ["lqg_step_10deg_run01"], tmp_path)
+    with pytest.raises(ParameterError, match=r"overlap: lqg_step_10deg_run01\.mat"):
+        idf.run_identify(None, ["lqg_step_10deg_run01", "hinf_step_10deg_run01"],
+                         ["lqg_step_10deg_run01"], tmp_path)  # fmt: skip
+    with pytest.raises(ParameterError, match="unknown"):
+        idf.identify(["lqg_step_10deg_run01"], names=("stiffness",))
+    with pytest.raises(RigDataError, match="not found"):
+        idf.identify(["no_such_run"])
+    with pytest.raises(ParameterError, match="one stage"):
+        idf.identify(["lqr_full_10deg"])
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[parameters\nx=1")
+    with pytest.raises(RigDataError, match="not valid TOML"):
+        idf.load_params(bad)
+    bad.write_text("[other]\nx = 1\n")
+    with pytest.raises(RigDataError, match=r"no \[parameters\]"):
+        idf.load_params(bad)
+    assert not any(p.name.endswith(".toml") for p in tmp_path.iterdir() if p != bad)
+
+
+def test_cli_replay_and_identify_errors(tmp_path, capsys):
+    rc = main(["replay", "lqg_step_10deg_run01", "--out", str(tmp_path / "r")])
+    out, err = capsys.readouterr()
+    assert rc == 0, err
+    m = json.loads((tmp_path / "r" / "metrics.json").read_text())
+    assert set(m["fit"]) == {"nrmse_hub_angle", "nrmse_deflection"}
+    keys = {"rise_time", "overshoot", "max_abs_deflection", "steady_state_error", "resonance_hz"}
+    assert set(m["measured"]) == keys == set(m["predicted"])
+    assert (tmp_path / "r" / "overlay.png").stat().st_size > 10_000
+    assert "NRMSE" in out
+    rc = main(["identify", "--train", "--out", str(tmp_path / "i")])
+    _, err = capsys.readouterr()
+    assert rc == 2 and "empty" in err
+    rc = main(["identify", "--train", "lqg_step_10deg_run01", "--validate",
+               "lqg_step_10deg_run01", "--out", str(tmp_path / "i")])  # fmt: skip
+    _, err = capsys.readouterr()
+    assert rc == 2 and "overlap" in err
+    rc = main(["replay", str(tmp_path / "missing.mat"), "--out", str(tmp_path / "x")])
+    _, err = capsys.readouterr()
+    assert rc == 2 and "not found" in err
+    assert not (tmp_path / "i").exists() and not (tmp_path / "x").exists()
+
+
+def test_shipped_identified_parameters_load():
+    p = idf.default_params(1)
+    assert p.n_joints == 1
+    assert dataclasses.asdict(p.arm) is not None
