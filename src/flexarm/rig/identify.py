@@ -2,7 +2,10 @@
 
 The residual of a training run is the simulated minus the measured hub angle and deflection
 (every 5th logged sample, 10 ms), each divided by the measured signal's range and by the
-square root of its length (every run and channel weighs the same).  The parameters are
+square root of its length (every run and channel weighs the same), plus the deflection over
+the late ringing (from 0.3 s after the largest swing, over the ringing's own range) and the
+relative error of the ringing's dominant frequency: without these the 0.2° ringing that
+shows the structural mode weighs nothing against the 2° swing of the step.  The parameters are
 fitted in log space (all are positive) by :func:`scipy.optimize.least_squares` (trust-region
 reflective, forward-difference Jacobian); the simulations of the runs go in parallel threads
 (the compiled loop releases the GIL).
@@ -18,6 +21,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import sys
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -27,8 +31,18 @@ import numpy as np
 from .. import _io
 from ..errors import ParameterError
 from .data import RigDataError, Run, load_run, resolve
+from .plant import build_plant
 from .presets import RigParams, quanser_stage1, quanser_two_stage
-from .replay import compare, nrmse, overlay_figure, simulate_lumped, simulate_run, write_json
+from .replay import (
+    compare,
+    dominant_frequency,
+    nrmse,
+    overlay_figure,
+    simulate_lumped,
+    simulate_run,
+    step_window,
+    write_json,
+)
 
 try:  # Python 3.11+
     import tomllib
@@ -184,14 +198,31 @@ def _runs(items) -> list[Run]:
     return [x if isinstance(x, Run) else load_run(resolve(x)) for x in items]
 
 
-def _residual(run: Run, p: RigParams, t_final: float | None) -> np.ndarray:
-    pred = simulate_run(run, p, t_final=t_final)
+def ringing_window(run: Run) -> tuple[int, int] | None:
+    """(start, end) of the measured ringing: from 0.3 s after the largest deflection swing
+    that follows the step to the end of the step's window (None without a step)."""
+    w = step_window(run.time, run.reference[:, 0])
+    if w is None:
+        return None
+    k0, k1, _, _ = w
+    kp = k0 + int(np.argmax(np.abs(run.deflection[k0:k1, 0])))
+    start = kp + int(round(0.3 / run.sample_period))
+    return (start, k1) if k1 - start > 200 else None
+
+
+def _residual(run: Run, p: RigParams, t_final: float | None, plant=None) -> np.ndarray:
+    """Output error of θ_h and θ_t (each over its range), plus two terms on the ringing
+    (θ_t over the ringing window, over the ringing's own range, and the relative error of
+    its dominant frequency), so that the small late ringing weighs as much as the swing."""
+    pred = simulate_run(run, p, t_final=t_final, plant=plant)
     k = pred.time.size
     parts = []
-    for meas, sim in (
-        (run.hub[:k, 0], pred.hub[:, 0]),
-        (run.deflection[:k, 0], pred.deflection[:, 0]),
-    ):
+    series = [(run.hub[:k, 0], pred.hub[:, 0]), (run.deflection[:k, 0], pred.deflection[:, 0])]
+    ring = ringing_window(run)
+    if ring is not None and ring[1] <= k:
+        a, b = ring
+        series.append((run.deflection[a:b, 0], pred.deflection[a:b, 0]))
+    for meas, sim in series:
         m, s = meas[::DECIMATE], sim[::DECIMATE]
         rng = max(float(np.ptp(m)), 1e-6)
         r = (s - m) / rng / math.sqrt(m.size)
@@ -199,6 +230,11 @@ def _residual(run: Run, p: RigParams, t_final: float | None) -> np.ndarray:
             r = np.where(np.isfinite(r), r, 1.0)
             r = np.maximum(np.abs(r), 1.0 / math.sqrt(m.size))
         parts.append(r)
+    if ring is not None and ring[1] <= k:
+        a, b = ring
+        fm = dominant_frequency(run.deflection[a:b, 0], run.sample_period)
+        fs = dominant_frequency(pred.deflection[a:b, 0], run.sample_period)
+        parts.append(np.array([(fs - fm) / fm if math.isfinite(fs) else 1.0]))
     return np.concatenate(parts)
 
 
@@ -227,6 +263,7 @@ def identify(
     t_final: float | None = None,
     workers: int | None = None,
     max_nfev: int = 60,
+    verbose: bool = False,
 ) -> Identification:
     """Fit ``names`` on the training runs (paths, names or :class:`Run`)."""
     train = list(train)
@@ -254,7 +291,12 @@ def identify(
 
     def fun(x):
         p = params_at(x)
-        return np.concatenate(list(pool.map(lambda r: _residual(r, p, t_final), runs)))
+        pl = build_plant(p)  # one plant for all runs
+        r = np.concatenate(list(pool.map(lambda r: _residual(r, p, t_final, pl), runs)))
+        if verbose:
+            vals = " ".join(f"{n}={v:.4g}" for n, v in zip(names, np.exp(x), strict=True))
+            print(f"  cost {0.5 * r @ r:.5g}  {vals}", file=sys.stderr, flush=True)
+        return r
 
     from scipy.optimize import least_squares
 

@@ -46,8 +46,14 @@ def sensor_rows(arm: FlexibleArm) -> tuple[np.ndarray, np.ndarray]:
 
 
 def build_plant(p: RigParams) -> Plant:
-    """Arm (``"full"`` inertia, housing inertia added on link 1's tip-angle gradient)."""
-    arm = FlexibleArm(p.arm, inertia="full")
+    """The compiled plant of ``p``.
+
+    The arm uses the model's ``"first_order"`` inertia (its fast compiled form, 5x cheaper;
+    second-order terms are (w/L)² ~ 1e-3 of M at the rig's deflections), except with a
+    housing inertia: that is added to the constant part of M on the gradient of link 1's
+    tip angle, which needs the ``"full"`` (generic) form.
+    """
+    arm = FlexibleArm(p.arm, inertia="full" if p.housing_inertia > 0.0 else "first_order")
     ad = arm.data
     if p.housing_inertia > 0.0:
         a = np.zeros(arm.N)

@@ -14,7 +14,7 @@ from ..errors import SimulationError
 from . import _loop
 from . import controllers as ctl
 from .data import Run, load_run
-from .plant import build_plant
+from .plant import Plant, build_plant
 from .presets import RigParams
 
 SUBSTEPS = 2  # RK4 sub-steps per 2 ms logged sample: h = 1 ms (fastest modes: 9.3 Hz stage 1,
@@ -58,15 +58,20 @@ def _uff(run: Run, c: ctl.Controller, ratio: int) -> np.ndarray:
 
 
 def simulate_run(
-    run: Run, params: RigParams, mode: str = "closed", t_final: float | None = None
+    run: Run,
+    params: RigParams,
+    mode: str = "closed",
+    t_final: float | None = None,
+    plant: Plant | None = None,
 ) -> Prediction:
     """The model's prediction of ``run`` (closed loop under its recorded controller, or
-    ``mode="open"``: driven by the logged commanded current)."""
+    ``mode="open"``: driven by the logged commanded current); ``plant``: ``build_plant(params)``
+    if already built."""
     if params.n_joints != run.n_stages:
         raise SimulationError(
             f"run {run.name!r} has {run.n_stages} stage(s), the parameters {params.n_joints} joint(s)"
         )
-    pl = build_plant(params)
+    pl = build_plant(params) if plant is None else plant
     c = ctl.for_run(run, mode)
     dt = run.sample_period
     ratio = _ratio(c.period, dt)
@@ -188,8 +193,8 @@ def dominant_frequency(x: np.ndarray, dt: float, band=(0.8, 25.0)) -> float:
 def step_metrics(t, ref, hub, defl) -> dict:
     """rise_time (s, 10-90 % of the reference step, tip angle θ_h + θ_t), overshoot (% of the
     step), max_abs_deflection (rad), steady_state_error (rad, r − mean tip angle over the last
-    0.5 s of the window), resonance_hz (dominant frequency of θ_t from its largest swing
-    after the step to the end of the window: the ringing)."""
+    0.5 s of the window), resonance_hz (dominant frequency of θ_t from 0.3 s after its
+    largest swing after the step to the end of the window: the ringing; NaN if under 0.4 s)."""
     nan = math.nan
     w = step_window(t, ref)
     out = dict(
@@ -213,10 +218,10 @@ def step_metrics(t, ref, hub, defl) -> dict:
     dt = float(t[1] - t[0])
     tail = max(1, round(0.5 / dt))
     out["steady_state_error"] = float(r1 - np.mean(y[-tail:]))
-    # the ringing: from the largest swing of θ_t after the step to the window's end
+    # the ringing: from 0.3 s after the largest swing of θ_t after the step to the window's end
     dd = defl[k0:k1]
-    kp = int(np.argmax(np.abs(dd)))
-    out["resonance_hz"] = dominant_frequency(dd[kp:], dt)
+    kp = int(np.argmax(np.abs(dd))) + int(round(0.3 / dt))
+    out["resonance_hz"] = dominant_frequency(dd[kp:], dt) if dd.size - kp > 200 else nan
     return out
 
 
