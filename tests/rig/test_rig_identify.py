@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 
@@ -141,6 +140,9 @@ def test_cli_replay_and_identify_errors(tmp_path, capsys):
 
 
 def test_shipped_identified_parameters_load():
+    """``flexarm replay`` without --params uses the committed identification result."""
+    assert (idf.SHIPPED / "identified.toml").is_file() and (idf.SHIPPED / "report.md").is_file()
     p = idf.default_params(1)
-    assert p.n_joints == 1
-    assert dataclasses.asdict(p.arm) is not None
+    assert p.name == "identified (shipped)" and p.n_joints == 1
+    assert idf.values_of(p) != idf.values_of(quanser_stage1())
+    assert idf.default_params(2).n_joints == 2

@@ -60,5 +60,5 @@ def add_subparsers(sub) -> None:
     s.add_argument("--validate", nargs="*", default=[], metavar="FILE", help="left-out runs")
     s.add_argument("--out", default="results/identify", help="output folder")
     s.add_argument("--params", help="comma-separated parameters to fit (default: all six)")
-    s.add_argument("--max-nfev", type=int, default=60, help="most residual evaluations")
+    s.add_argument("--max-nfev", type=int, default=40, help="most residual evaluations")
     s.set_defaults(func=_cmd_identify)

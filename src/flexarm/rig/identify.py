@@ -206,7 +206,7 @@ def ringing_window(run: Run) -> tuple[int, int] | None:
         return None
     k0, k1, _, _ = w
     kp = k0 + int(np.argmax(np.abs(run.deflection[k0:k1, 0])))
-    start = kp + int(round(0.3 / run.sample_period))
+    start = kp + round(0.3 / run.sample_period)
     return (start, k1) if k1 - start > 200 else None
 
 

@@ -220,7 +220,7 @@ def step_metrics(t, ref, hub, defl) -> dict:
     out["steady_state_error"] = float(r1 - np.mean(y[-tail:]))
     # the ringing: from 0.3 s after the largest swing of θ_t after the step to the window's end
     dd = defl[k0:k1]
-    kp = int(np.argmax(np.abs(dd))) + int(round(0.3 / dt))
+    kp = int(np.argmax(np.abs(dd))) + round(0.3 / dt)
     out["resonance_hz"] = dominant_frequency(dd[kp:], dt) if dd.size - kp > 200 else nan
     return out
 

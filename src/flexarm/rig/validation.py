@@ -29,7 +29,7 @@ from .identify import (
 )
 from .plant import natural_frequencies
 from .presets import quanser_stage1, quanser_two_stage
-from .replay import compare, overlay_figure, simulate_lumped, simulate_run, write_json
+from .replay import compare, nrmse, overlay_figure, simulate_lumped, simulate_run, write_json
 
 
 def lumped_frequency() -> tuple[float, float]:
@@ -70,6 +70,12 @@ def main(out: Path, toml: Path | None = None) -> dict:
             "identified": compare(run, simulate_run(run, ident1)),
             "lumped": compare(run, simulate_lumped(run)),
         }
+        # the hub fit over the step's transient (first 1.5 s) and over the rest (the stall)
+        k = round(1.5 / run.sample_period)
+        for m, pr in (("datasheet", simulate_run(run, ds1)), ("identified", simulate_run(run, ident1)),
+                      ("lumped", simulate_lumped(run))):  # fmt: skip
+            c[m]["fit"]["nrmse_hub_first_1.5s"] = nrmse(pr.hub[:k, 0], run.hub[:k, 0])
+            c[m]["fit"]["hub_final_error_deg"] = math.degrees(float(pr.hub[-1, 0] - run.hub[-1, 0]))
         tip = compare(run, simulate_run(run, ident1.replace(deflection_sensor="tip")))
         res["sensor"][run.name] = {
             "strain": c["identified"]["fit"]["nrmse_deflection"],
@@ -119,8 +125,12 @@ def markdown(res: dict) -> str:
             L.append(f"| {name} | — | {c['skipped']} | | | | | |")
             continue
         r = [c[m]["predicted"]["resonance_hz"] for m in ("datasheet", "identified", "lumped")]
-        h = " / ".join(_fmt(c[m]["fit"]["nrmse_hub_angle"]) for m in ("datasheet", "identified", "lumped"))
-        d = " / ".join(_fmt(c[m]["fit"]["nrmse_deflection"]) for m in ("datasheet", "identified", "lumped"))
+        h = " / ".join(
+            _fmt(c[m]["fit"]["nrmse_hub_angle"]) for m in ("datasheet", "identified", "lumped")
+        )
+        d = " / ".join(
+            _fmt(c[m]["fit"]["nrmse_deflection"]) for m in ("datasheet", "identified", "lumped")
+        )
         L.append(f"| {name} | {c['split']} | {_fmt(c['identified']['measured']['resonance_hz'])} | "
                  f"{_fmt(r[0])} | {_fmt(r[1])} | {_fmt(r[2])} | {h} | {d} |")  # fmt: skip
     L += ["", "## Step runs: metrics, measured vs predicted (identified | lumped)", "",
@@ -146,13 +156,44 @@ def markdown(res: dict) -> str:
           "| quantity | identified better | lumped better |", "|---|---|---|"]  # fmt: skip
     for k, (a, b) in wins.items():
         L.append(f"| {k} | {a} | {b} |")
+    L += ["", "## Hub angle: transient vs stall", "",
+          "| run | NRMSE hub, first 1.5 s (ds / id / lumped) | final hub error, deg (ds / id / lumped) |",
+          "|---|---|---|"]  # fmt: skip
+    for name, c in res["steps"].items():
+        if "skipped" in c:
+            continue
+        a = " / ".join(
+            _fmt(c[m]["fit"]["nrmse_hub_first_1.5s"]) for m in ("datasheet", "identified", "lumped")
+        )
+        b = " / ".join(
+            _fmt(c[m]["fit"]["hub_final_error_deg"]) for m in ("datasheet", "identified", "lumped")
+        )
+        L.append(f"| {name} ({c['split']}) | {a} | {b} |")
+    rings = [
+        c["identified"]["measured"]["resonance_hz"]
+        for c in res["steps"].values()
+        if "skipped" not in c
+    ]
+    rings = [r for r in rings if r is not None]
+    if rings:
+        fm = float(np.mean(rings))
+        fi = f["identified_locked_hz"][0]
+        L += ["", f"Measured ringing over all step runs: {fm:.3f} Hz (min {min(rings):.3f}, max "
+              f"{max(rings):.3f}); identified model, hub clamped: {fi:.3f} Hz "
+              f"({100 * (fi / fm - 1):+.1f} %); datasheet {f['datasheet_locked_hz'][0]:.3f} Hz "
+              f"({100 * (f['datasheet_locked_hz'][0] / fm - 1):+.1f} %); lumped {f['lumped_hz']:.3f} Hz "
+              f"({100 * (f['lumped_hz'] / fm - 1):+.1f} %)."]  # fmt: skip
     L += ["", "## Deflection sensor model (identified parameters): NRMSE of θ_t", "",
           "| run | strain reading (L/3) w''(0) | true w(L)/L | max abs θ_t measured / strain / tip (deg) |",
           "|---|---|---|---|"]  # fmt: skip
     for name, s in res["sensor"].items():
         mx = " / ".join(
             _fmt(None if s[k] is None else math.degrees(s[k]))
-            for k in ("max_abs_deflection_measured", "max_abs_deflection_strain", "max_abs_deflection_tip")
+            for k in (
+                "max_abs_deflection_measured",
+                "max_abs_deflection_strain",
+                "max_abs_deflection_tip",
+            )
         )
         L.append(f"| {name} | {_fmt(s['strain'])} | {_fmt(s['tip'])} | {mx} |")
     L += ["", "## Two-stage runs (stage 1 identified values, stage 2 datasheet)", "",
