@@ -146,3 +146,30 @@ def test_shipped_identified_parameters_load():
     assert p.name == "identified (shipped)" and p.n_joints == 1
     assert idf.values_of(p) != idf.values_of(quanser_stage1())
     assert idf.default_params(2).n_joints == 2
+
+
+def test_substep_converged(monkeypatch):
+    """Halving the 1 ms RK4 sub-step changes a replay by under 0.01° (an encoder count is
+    0.0009°), on a stage-1 and a two-stage run."""
+    import flexarm.rig.replay as rp
+
+    for name, n in (("steps/lqg_step_10deg_run01.mat", 1), ("lqr_full_10deg.mat", 2)):
+        run = load_run(data_dir() / name)
+        p = idf.default_params(n)
+        a = rp.simulate_run(run, p, t_final=1.5)
+        monkeypatch.setattr(rp, "SUBSTEPS", 2 * rp.SUBSTEPS)
+        b = rp.simulate_run(run, p, t_final=1.5)
+        monkeypatch.undo()
+        assert a.ok and b.ok
+        assert np.degrees(np.abs(a.hub - b.hub).max()) < 0.01
+        assert np.degrees(np.abs(a.deflection - b.deflection).max()) < 0.01
+
+
+def test_cli_replays_a_two_stage_run(tmp_path, capsys):
+    rc = main(["replay", str(data_dir() / "fsf"), "--out", str(tmp_path)])
+    _, err = capsys.readouterr()
+    assert rc == 0, err
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert m["controller"] == "fsf" and m["status"] == "ok"
+    assert {"nrmse_hub_angle_2", "nrmse_deflection_2", "nrmse_current"} <= set(m["fit"])
+    assert m["fit"]["nrmse_hub_angle"] < 0.05  # stage 1 follows the measured hub closely
