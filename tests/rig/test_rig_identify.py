@@ -90,6 +90,13 @@ def test_identified_toml_round_trip(tmp_path):
     p2 = idf.load_params(f, 2)
     assert idf.values_of(p2)["tip_inertia"] == pytest.approx(0.09, rel=1e-12)
     assert p2.arm.links[0].flexural_rigidity == pytest.approx(p.arm.links[0].flexural_rigidity)
+    # stage-2 values apply to the two-stage arm only
+    s2 = {"viscous_2": 0.3, "coulomb_2": 0.05, "damping_ratio_2": 0.03, "torque_factor_2": 0.9}
+    got2 = idf.values_of(idf.apply(p2, s2))
+    for k, v in {**s2, "coulomb": 0.2, "torque_factor": 0.95}.items():
+        assert got2[k] == pytest.approx(v, rel=1e-12)
+    with pytest.raises(ParameterError, match="need the two-stage arm"):
+        idf.apply(p, {"viscous_2": 0.3})
 
 
 def test_bad_identification_inputs(tmp_path):

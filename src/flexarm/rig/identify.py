@@ -57,8 +57,14 @@ PARAMETERS = {
     "coulomb": ("N·m", 1e-3, 3.0),
     "damping_ratio": ("dimensionless", 1e-4, 0.3),
     "torque_factor": ("dimensionless", 0.3, 3.0),
+    # stage 2 (two-stage arm only)
+    "viscous_2": ("N·m·s/rad", 0.005, 10.0),
+    "coulomb_2": ("N·m", 1e-4, 1.0),
+    "damping_ratio_2": ("dimensionless", 1e-4, 0.3),
+    "torque_factor_2": ("dimensionless", 0.2, 5.0),
 }
-DEFAULT_PARAMETERS = tuple(PARAMETERS)
+STAGE2 = ("viscous_2", "coulomb_2", "damping_ratio_2", "torque_factor_2")
+DEFAULT_PARAMETERS = tuple(k for k in PARAMETERS if k not in STAGE2)
 DEFAULT_TRAIN = (
     "lqg_step_20deg_run01",
     "lqg_step_neg_10deg_run01",
@@ -93,6 +99,16 @@ def values_of(p: RigParams) -> dict[str, float]:
         "coulomb": p.coulomb[0],
         "damping_ratio": lk.damping_ratio,
         "torque_factor": p.torque_factor[0],
+        **(
+            {
+                "viscous_2": p.arm.links[1].joint_damping,
+                "coulomb_2": p.coulomb[1],
+                "damping_ratio_2": p.arm.links[1].damping_ratio,
+                "torque_factor_2": p.torque_factor[1],
+            }
+            if p.n_joints == 2
+            else {}
+        ),
     }
 
 
@@ -108,6 +124,10 @@ def apply(p: RigParams, values: dict[str, float]) -> RigParams:
             f"identification parameter(s) {sorted(unknown)} unknown; known: {list(PARAMETERS)}"
         )
     two = p.n_joints == 2
+    if not two and set(values) & set(STAGE2):
+        raise ParameterError(
+            f"stage-2 parameters {sorted(set(values) & set(STAGE2))} need the two-stage arm"
+        )
     base = quanser_two_stage() if two else quanser_stage1()
     link = p.arm.links[0]
     kw = {}
@@ -118,6 +138,13 @@ def apply(p: RigParams, values: dict[str, float]) -> RigParams:
     if "damping_ratio" in values:
         kw["damping_ratio"] = values["damping_ratio"]
     links = (dataclasses.replace(link, **kw), *p.arm.links[1:])
+    kw2 = {}
+    if "viscous_2" in values:
+        kw2["joint_damping"] = values["viscous_2"]
+    if "damping_ratio_2" in values:
+        kw2["damping_ratio"] = values["damping_ratio_2"]
+    if kw2:
+        links = (links[0], dataclasses.replace(links[1], **kw2), *links[2:])
     arm = dataclasses.replace(p.arm, links=links)
     rkw = {}
     if "tip_inertia" in values:
@@ -130,6 +157,14 @@ def apply(p: RigParams, values: dict[str, float]) -> RigParams:
         rkw["coulomb"] = (values["coulomb"], *p.coulomb[1:])
     if "torque_factor" in values:
         rkw["torque_factor"] = (values["torque_factor"], *p.torque_factor[1:])
+    if "coulomb_2" in values:
+        c = list(rkw.get("coulomb", p.coulomb))
+        c[1] = values["coulomb_2"]
+        rkw["coulomb"] = tuple(c)
+    if "torque_factor_2" in values:
+        t = list(rkw.get("torque_factor", p.torque_factor))
+        t[1] = values["torque_factor_2"]
+        rkw["torque_factor"] = tuple(t)
     return dataclasses.replace(p, arm=arm, **rkw)
 
 
@@ -180,7 +215,8 @@ def load_params(path: str | Path, n_stages: int = 1) -> RigParams:
         if isinstance(v, bool) or not isinstance(v, int | float):
             raise RigDataError(f"parameter file {str(path)!r}: {k} must be a number, got {v!r}")
     base = quanser_two_stage() if n_stages == 2 else quanser_stage1()
-    p = apply(base, {k: float(v) for k, v in vals.items()})
+    vals = {k: float(v) for k, v in vals.items() if n_stages == 2 or k not in STAGE2}
+    p = apply(base, vals)
     return dataclasses.replace(p, name=f"identified ({path.name})")
 
 
@@ -189,8 +225,16 @@ def default_params(n_stages: int = 1) -> RigParams:
     f = SHIPPED / "identified.toml"
     if f.is_file():
         p = load_params(f, n_stages)
+        f2 = SHIPPED / "identified_stage2.toml"
+        if n_stages == 2 and f2.is_file():
+            p = apply(p, _stage2_values(f2))
         return dataclasses.replace(p, name="identified (shipped)")
     return quanser_two_stage() if n_stages == 2 else quanser_stage1()
+
+
+def _stage2_values(path: Path) -> dict[str, float]:
+    doc = tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    return {k: float(v) for k, v in doc["parameters"].items() if k in STAGE2}
 
 
 # ---------------------------------------------------------------------- fitting
@@ -217,7 +261,9 @@ def _residual(run: Run, p: RigParams, t_final: float | None, plant=None) -> np.n
     pred = simulate_run(run, p, t_final=t_final, plant=plant)
     k = pred.time.size
     parts = []
-    series = [(run.hub[:k, 0], pred.hub[:, 0]), (run.deflection[:k, 0], pred.deflection[:, 0])]
+    series = []
+    for j in range(run.n_stages):
+        series += [(run.hub[:k, j], pred.hub[:, j]), (run.deflection[:k, j], pred.deflection[:, j])]
     ring = ringing_window(run)
     if ring is not None and ring[1] <= k:
         a, b = ring
@@ -270,15 +316,20 @@ def identify(
     if not train:
         raise ParameterError("identify: the training list is empty (give at least one run)")
     runs = _runs(train)
-    if any(r.n_stages != 1 for r in runs):
-        raise ParameterError("identify: training runs must be stage-1 step runs (one stage)")
+    base = quanser_stage1() if base is None else base
+    if any(r.n_stages != base.n_joints for r in runs):
+        raise ParameterError(
+            f"identify: training runs must have {base.n_joints} stage(s) like the base parameters "
+            "(stage-1 step runs for the default one stage)"
+        )
     names = tuple(names)
     unknown = [n for n in names if n not in PARAMETERS]
     if unknown or not names:
         raise ParameterError(f"identify: unknown parameters {unknown}; known: {list(PARAMETERS)}")
-    base = quanser_stage1() if base is None else base
     start = values_of(base)
     start["coulomb"] = max(start["coulomb"], 0.1)
+    if "coulomb_2" in start:
+        start["coulomb_2"] = max(start["coulomb_2"], 0.01)
     start.update(initial or {})
     lo = np.log([PARAMETERS[n][1] for n in names])
     hi = np.log([PARAMETERS[n][2] for n in names])
@@ -346,7 +397,7 @@ def identify(
 
 def identified_toml(ident: Identification) -> str:
     doc = {
-        "preset": "quanser_stage1",
+        "preset": "quanser_two_stage" if ident.params.n_joints == 2 else "quanser_stage1",
         "note": "flexarm identify: output-error fit of stage-1 parameters; 95 % intervals "
         "from (J^T J)^-1 s^2 (optimistic: residuals are correlated in time)",
         "train": list(ident.train),
@@ -387,7 +438,7 @@ def report(ident: Identification, validate, out: Path | None = None, figures: bo
     res = {}
     for r in runs:
         res[r.name] = compare_models(r, ident.params)
-        if out is not None and figures and r.n_stages == 1:
+        if out is not None and figures:
             overlay_figure(
                 r,
                 [simulate_run(r, ident.params), simulate_lumped(r)],
@@ -472,6 +523,11 @@ def run_identify(data: Path | None, train, validate, out: Path, **kw) -> dict:
             "identify: the training and validation lists overlap: "
             + ", ".join(sorted(p.name for p in overlap))
         )
+    if load_run(tr[0]).n_stages == 2:
+        # stage 2 on two-stage runs: stage 1 keeps the shipped identified values
+        kw.setdefault("base", load_params(SHIPPED / "identified.toml", 2))
+        if tuple(kw.get("names", DEFAULT_PARAMETERS)) == DEFAULT_PARAMETERS:
+            kw["names"] = STAGE2
     ident = identify(tr, **kw)
     out = Path(out)
     _io.write_text(out / "identified.toml", identified_toml(ident))
