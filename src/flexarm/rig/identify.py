@@ -448,7 +448,7 @@ def report(ident: Identification, validate, out: Path | None = None, figures: bo
 
 
 def report_markdown(ident: Identification, comp: dict) -> str:
-    L = ["# Identification of the Quanser 2DSFL stage 1 (flexarm identify)", ""]
+    L = ["# Identification of the Quanser 2DSFL (flexarm identify)", ""]
     L.append(f"Training runs: {', '.join(ident.train)}; {ident.nfev} evaluations, "
              f"{ident.wall_s:.0f} s; {ident.message}")  # fmt: skip
     L += [
