@@ -167,3 +167,38 @@ def test_a_scenario_path_is_relative_to_the_sweep_file(tmp_path):
     )
     spec = load_sweep(tmp_path / "s.toml")
     assert spec.cfg["arm"]["payload_mass"] == 0.2
+
+
+def test_a_list_of_distributions_draws_each_link_independently(tmp_path):
+    data = {
+        "scenario": "feasible-case1",
+        "seed": 3,
+        "samples": 200,
+        "random": {"arm.flexural_rigidity": [{"uniform": [8.0, 9.0]}, {"normal": [12.0, 0.5]}]},
+    }
+    spec = load_sweep(data)
+    draws = np.array([spec.sample(i)["arm.flexural_rigidity"] for i in range(200)])
+    assert draws.shape == (200, 2)
+    assert (draws[:, 0] >= 8).all() and (draws[:, 0] < 9).all()
+    assert abs(draws[:, 1].mean() - 12.0) < 4 * 0.5 / math.sqrt(200)
+    assert abs(np.corrcoef(draws.T)[0, 1]) < 4 / math.sqrt(200)  # independent links
+    ei = [lk.flexural_rigidity for lk in arm_params(spec.sample_cfg(5)).links]
+    assert ei == list(draws[5])
+    f = tmp_path / "again.toml"
+    f.write_text(spec.to_toml())
+    assert load_sweep(f).table() == spec.table()
+
+
+@pytest.mark.parametrize(
+    ("random", "match"),
+    [
+        ({"arm.flexural_rigidity": [{"uniform": [8.0, 9.0]}]}, "1 distributions for an arm of 2"),
+        ({"arm.flexural_rigidity": []}, "empty list of distributions"),
+        ({"controller.nn.gamma": [{"uniform": [1, 2]}, {"uniform": [1, 2]}]}, "must be a number"),
+        ({"arm.payload_mass": [{"uniform": [0.1, 0.2]}]}, "arm.payload_mass must be a number"),
+        ({"arm.hub_inertia": [{"uniform": [0.2, 0.1]}, {"uniform": [1, 2]}]}, "low < high"),
+    ],
+)
+def test_bad_per_link_distributions(random, match):
+    with pytest.raises(ParameterError, match=match):
+        parse_sweep({"scenario": "feasible-case1", "samples": 2, "random": random})

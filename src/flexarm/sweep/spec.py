@@ -41,6 +41,7 @@ except ModuleNotFoundError:  # pragma: no cover
 from .._validation import unknown_key_message
 from ..errors import ParameterError
 from ..experiments.scenario import (
+    ARM_FIELDS,
     RUNS,
     builtin_names,
     dump_toml,
@@ -101,6 +102,30 @@ class Distribution:
     def describe(self) -> str:
         return f"{self.kind}{list(self.params)}"
 
+    def toml(self, fmt) -> str:
+        return f"{{ {self.kind} = {fmt(list(self.params))} }}"
+
+
+@dataclass(frozen=True)
+class PerLink:
+    """One independent distribution per link (``[{...}, {...}]``); draws a list."""
+
+    dists: tuple[Distribution, ...]
+    kind = "per_link"
+
+    def draw_for(self, seed: int, s: int, key: str) -> list:
+        out = []
+        for j, d in enumerate(self.dists):
+            ss = np.random.SeedSequence(seed, spawn_key=(s, zlib.crc32(f"{key}[{j + 1}]".encode())))
+            out.append(d.draw(np.random.default_rng(ss)))
+        return out
+
+    def describe(self) -> str:
+        return "per link: " + ", ".join(d.describe() for d in self.dists)
+
+    def toml(self, fmt) -> str:
+        return "[" + ", ".join(d.toml(fmt) for d in self.dists) + "]"
+
 
 @dataclass(frozen=True)
 class SweepSpec:
@@ -144,6 +169,9 @@ class SweepSpec:
     def draw(self, s: int) -> dict:
         out = {}
         for key, dist in self.random.items():
+            if isinstance(dist, PerLink):
+                out[key] = dist.draw_for(self.seed, s, key)
+                continue
             ss = np.random.SeedSequence(self.seed, spawn_key=(s, zlib.crc32(key.encode())))
             out[key] = dist.draw(np.random.default_rng(ss))
         return out
@@ -205,7 +233,7 @@ class SweepSpec:
         lines.append("\n[grid]")
         lines += [f'"{k}" = {fmt(list(v))}' for k, v in self.grid.items()]
         lines.append("\n[random]")
-        lines += [f'"{k}" = {{ {d.kind} = {fmt(list(d.params))} }}' for k, d in self.random.items()]
+        lines += [f'"{k}" = {d.toml(fmt)}' for k, d in self.random.items()]
         lines.append("\n[metrics]")
         if self.window is not None:
             lines.append(f"window = {fmt(list(self.window))}")
@@ -232,6 +260,14 @@ def _check_value(cfg: dict, key: str, value, where: str) -> None:
         set_path(copy.deepcopy(cfg), key, value)
     except (ParameterError, TypeError) as exc:
         raise _err(where, str(exc)) from None
+
+
+def spec_default(cfg: dict, key: str):
+    """The value ``key`` has in ``cfg`` after a probe set (None for unset arm keys)."""
+    d = cfg
+    for p in key.split("."):
+        d = d[p]
+    return d if d is not None else []
 
 
 def _grid_values(key: str, spec, where: str) -> tuple:
@@ -342,10 +378,30 @@ def parse_sweep(
         key = _scenario_key(k, where + " [random]")
         if key in sets or key in grid or key in random:
             raise _err(where, f"random key {key} is also set or gridded elsewhere in the file")
-        dist = _distribution(key, spec, where)
-        probes = dist.params if dist.kind == "choice" else (dist.params[0],)
-        for v in probes:
-            _check_value(cfg, key, v, where + " [random]")
+        if isinstance(spec, list):  # one distribution per link, drawn independently
+            if not spec:
+                raise _err(where, f"random {key}: an empty list of distributions")
+            dist = PerLink(
+                tuple(_distribution(f"{key}[{j + 1}]", d, where) for j, d in enumerate(spec))
+            )
+            probe = [d.params[0] for d in dist.dists]
+            _check_value(cfg, key, probe, where + " [random]")
+            if not isinstance(spec_default(cfg, key), list):
+                raise _err(where, f"random {key}: a list of distributions needs a per-link key")
+            if key in ARM_FIELDS:
+                from ..experiments.runner import arm_params
+
+                n = arm_params(cfg).n_links
+                if len(dist.dists) != n:
+                    raise _err(
+                        where,
+                        f"random {key}: {len(dist.dists)} distributions for an arm of {n} links",
+                    )
+        else:
+            dist = _distribution(key, spec, where)
+            probes = dist.params if dist.kind == "choice" else (dist.params[0],)
+            for v in probes:
+                _check_value(cfg, key, v, where + " [random]")
         random[key] = dist
     if "samples" not in data and random:
         raise _err(where, "'samples' (random draws per grid point) is required with [random]")
