@@ -482,7 +482,10 @@ def load_sweep(spec: str | Path | dict | SweepSpec, overrides: dict | None = Non
 
 
 def value_text(v: Any) -> str | float:
-    """A table value for CSV / NetCDF: numbers as floats, anything else as TOML text."""
+    """A table value for CSV / NetCDF: numbers as floats, strings as they are, anything
+    else (lists, booleans) as TOML text."""
     if _num(v):
         return float(v)
+    if isinstance(v, str):
+        return v
     return dump_toml({"v": v}).split("=", 1)[1].strip()
