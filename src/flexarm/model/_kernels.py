@@ -55,6 +55,8 @@ class ArmData(NamedTuple):
     nz_ij: np.ndarray  # non-zeros of coef: flat index i*N + j (int64) ...
     nz_v: np.ndarray  # ... value ...
     nz_blk: np.ndarray  # ... and start of each coef row in them (length rows + 1)
+    lp_r: np.ndarray  # coef rows with non-zeros (int64, ascending) and their lower
+    lp_c: np.ndarray  # triangles packed row by row, (len(lp_r), N(N+1)/2): forward_dynamics_fast_ws
 
 
 @njit(cache=True, nogil=True)
@@ -566,6 +568,193 @@ def forward_dynamics_fast(q, qd, tau_joint, n, ang, coef, nz_ij, nz_v, nz_blk, K
         S[k] += tau_joint[k]
     ok = _cholesky_solve_inplace(M, S)
     return S, ok
+
+
+@njit(cache=True, nogil=True)
+def fd_workspace_size(N, n_ang):
+    """Length of the float64 workspace ``ws`` of :func:`forward_dynamics_fast_ws`.
+
+    ``N`` generalised coordinates, ``n_ang = ang.shape[0]`` angle sums (n(n−1)/2).
+    """
+    nl = N * (N + 1) // 2
+    nb = 1 + 2 * n_ang
+    return 3 * nl + N + 3 * nb + n_ang
+
+
+@njit(cache=True, nogil=True)
+def fd_workspace(d):
+    """A workspace for :func:`forward_dynamics_fast_ws` of the arm ``d`` (an ArmData)."""
+    return np.zeros(fd_workspace_size(d.N, d.ang.shape[0]))
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def forward_dynamics_fast_ws(q, qd, tau_joint, n, ang, lp_r, lp_c, K, D, ws, qdd):
+    """Allocation-free :func:`forward_dynamics_fast`: writes q̈ into ``qdd``, returns ok.
+
+    Arguments (float64 unless said; 1-D arrays may be views, 2-D ones C-contiguous):
+
+    * ``q``, ``qd`` (N,): generalised coordinates and velocities (rad, m; rad/s, m/s);
+    * ``tau_joint`` (>= n,): joint torques u + f_d (N m);
+    * ``n`` (int): links; ``ang`` (n_ang, n): :attr:`ArmData.ang`;
+    * ``lp_r`` (int64), ``lp_c``: the coefficient blocks with non-zeros and their lower
+      triangles packed row by row, :attr:`ArmData.lp_r` and :attr:`ArmData.lp_c`;
+    * ``K``, ``D`` (N,): :attr:`ArmData.K`, :attr:`ArmData.D`;
+    * ``ws``: scratch space of at least ``fd_workspace_size(N, n_ang)``
+      elements (:func:`fd_workspace` allocates one), overwritten; its content on entry
+      does not matter: allocate it once per loop and reuse it for every call;
+    * ``qdd`` (N,): output q̈ (overwritten; NaN when the result is False).
+
+    Returns False (and NaN in ``qdd``) if M(q) is not positive definite.  Preconditions,
+    not checked (a raise or an early return here makes numba keep reference counting of
+    every argument, ~15 % of a call; bounds are not checked either): the sizes above;
+    ``qdd`` and ``ws`` do not overlap each other or any input (``qdd`` may be a view, e.g.
+    the second half of an RK4 stage vector); the arm is ``ArmData.fast`` without gravity.
+
+    Same algorithm as :func:`forward_dynamics_fast`, rearranged: M is built only on its
+    lower triangle (bitwise the same values, up to the sign of exact zeros: that is all
+    the Cholesky factorisation reads, and the factorisation and solves are the same
+    operations in the same order), and S uses the symmetry of the coefficient blocks:
+    ``Σ_r tot_r C_r q̇`` is one matrix-vector product after the block loop and
+    ``q̇ᵀC_r q̇`` a sum over the lower triangle, so S (hence q̈) agrees with the old
+    kernel to round-off, not bitwise.  No heap allocation; ``error_model="numpy"`` (no
+    division checks: every divisor is a positive Cholesky pivot).
+    """
+    N = q.shape[0]
+    nl = N * (N + 1) // 2
+    na = ang.shape[0]
+    nb = 1 + 2 * na
+    nk = N - n + 1
+    ok = True
+    # views of the workspace (indexing them from 0 lets LLVM drop the negative-index
+    # wraparound code, which otherwise turns simple loops into scatters)
+    o = 0
+    M = ws[o : o + nl]  # M, packed lower triangle (row i starts at i(i+1)/2)
+    o += nl
+    A = ws[o : o + nl]  # Σ_r tot_r C_r, packed
+    o += nl
+    P = ws[o : o + nl]  # q̇_i q̇_j, doubled below the diagonal, packed
+    o += nl
+    G = ws[o : o + N]  # ∇(q̇ᵀMq̇)
+    o += N
+    F = ws[o : o + nb]  # basis f_b(θ)
+    o += nb
+    Fp = ws[o : o + nb]  # df_b/ds
+    o += nb
+    W = ws[o : o + nb]  # Σ_k δ̃_k q̇ᵀC_bk q̇
+    o += nb
+    R = ws[o : o + na]  # angle-sum rates
+    for i in range(nl):
+        M[i] = 0.0
+        A[i] = 0.0
+    for i in range(N):
+        G[i] = 0.0
+    for i in range(nb):
+        W[i] = 0.0
+    F[0] = 1.0
+    Fp[0] = 0.0
+    for a in range(na):
+        sa = 0.0
+        sr = 0.0
+        for m in range(n):
+            sa += ang[a, m] * q[m]
+            sr += ang[a, m] * qd[m]
+        c, s = np.cos(sa), np.sin(sa)
+        F[1 + 2 * a] = c
+        F[2 + 2 * a] = s
+        Fp[1 + 2 * a] = -s
+        Fp[2 + 2 * a] = c
+        R[a] = sr
+    p = 0
+    for i in range(N):
+        for j in range(i):
+            x = qd[i] * qd[j]
+            P[p + j] = x + x
+        P[p + i] = qd[i] * qd[i]
+        p += i + 1
+    for t in range(lp_r.shape[0]):
+        r = lp_r[t]
+        C = lp_c[t]
+        if r == 0:  # the constant block: M only
+            for p in range(nl):
+                M[p] += C[p]
+        else:
+            b = r // nk
+            k = r - b * nk
+            fb = F[b]
+            dk = 1.0
+            ddk = 0.0
+            if k > 0:
+                dk = q[n + k - 1]
+                ddk = qd[n + k - 1]
+            srate = 0.0
+            if b > 0:
+                srate = R[(b - 1) // 2]
+            wm = fb * dk
+            tot = Fp[b] * srate * dk + fb * ddk
+            for p in range(nl):
+                M[p] += wm * C[p]
+            for p in range(nl):
+                A[p] += tot * C[p]
+            w = 0.0  # q̇ᵀC_r q̇, summed in the packed order
+            for p in range(nl):
+                w += C[p] * P[p]
+            W[b] += dk * w
+            if k > 0:
+                G[n + k - 1] += fb * w
+    for a in range(na):
+        g = Fp[1 + 2 * a] * W[1 + 2 * a] + Fp[2 + 2 * a] * W[2 + 2 * a]
+        for m in range(n):
+            G[m] += ang[a, m] * g
+    ri = 0
+    for i in range(N):  # right-hand side -S - Dq̇ - Kq + [τ; 0], S = Ṁq̇ - ½∇
+        acc = 0.0
+        for j in range(i + 1):
+            acc += A[ri + j] * qd[j]
+        rj = ri + i + 1
+        for j in range(i + 1, N):
+            acc += A[rj + i] * qd[j]
+            rj += j + 1
+        s = acc - 0.5 * G[i]
+        qdd[i] = -s - D[i] * qd[i] - K[i] * q[i]
+        ri += i + 1
+    for i in range(n):
+        qdd[i] += tau_joint[i]
+    # Cholesky factor in place on the packed lower triangle, then the two solves
+    rj = 0
+    for j in range(N):
+        s = M[rj + j]
+        for k in range(j):
+            s -= M[rj + k] * M[rj + k]
+        if not (s > 0.0):  # not positive definite: NaN from here on
+            ok = False
+            s = np.nan
+        d = np.sqrt(s)
+        M[rj + j] = d
+        ri = rj + j + 1
+        for i in range(j + 1, N):
+            t = M[ri + j]
+            for k in range(j):
+                t -= M[ri + k] * M[rj + k]
+            M[ri + j] = t / d
+            ri += i + 1
+        rj += j + 1
+    ri = 0
+    for i in range(N):
+        t = qdd[i]
+        for k in range(i):
+            t -= M[ri + k] * qdd[k]
+        qdd[i] = t / M[ri + i]
+        ri += i + 1
+    for ii in range(N):
+        i = N - 1 - ii
+        ri = i * (i + 1) // 2
+        t = qdd[i]
+        rk = ri + i + 1
+        for k in range(i + 1, N):
+            t -= M[rk + i] * qdd[k]
+            rk += k + 1
+        qdd[i] = t / M[ri + i]
+    return ok  # after a non-positive pivot every qdd[i] is NaN (NaN propagates)
 
 
 @njit(cache=True, nogil=True)

@@ -197,6 +197,8 @@ class FlexibleArm:
             nz_ij=np.zeros(0, dtype=np.int64),
             nz_v=np.zeros(0),
             nz_blk=np.zeros(2, dtype=np.int64),
+            lp_r=np.zeros(0, dtype=np.int64),
+            lp_c=np.zeros((0, N * (N + 1) // 2)),
         )
         if data.first_order:
             data = self._fit_fast(data)
@@ -241,12 +243,18 @@ class FlexibleArm:
         flat = np.ascontiguousarray(coef.reshape(nb * (nd + 1), N * N))
         rows, cols = np.nonzero(flat)
         blk = np.searchsorted(rows, np.arange(flat.shape[0] + 1)).astype(np.int64)
+        # blocks with non-zeros, lower triangles packed, for forward_dynamics_fast_ws
+        lp_r = np.flatnonzero(blk[1:] > blk[:-1]).astype(np.int64)
+        il, jl = np.tril_indices(N)
+        lp_c = np.ascontiguousarray(flat[lp_r][:, il * N + jl])
         fast = data._replace(
             fast=True,
             coef=flat,
             nz_ij=cols.astype(np.int64),
             nz_v=flat[rows, cols].copy(),
             nz_blk=blk,
+            lp_r=lp_r,
+            lp_c=lp_c,
         )
         for _ in range(5):
             q = np.concatenate([rng.uniform(-np.pi, np.pi, n), rng.uniform(-0.05, 0.05, nd)])
