@@ -293,6 +293,47 @@ def mass_matrix_generic(q, d):
 
 
 @njit(cache=True, nogil=True)
+def fit_samples(thetas, d):
+    """Samples of the generic M for the fit of the fast form (``FlexibleArm._fit_fast``).
+
+    Returns S of shape (N − n + 1, P, N, N): ``S[0, p] = M(θ_p, δ = 0)`` and
+    ``S[k + 1, p] = M(θ_p, δ = e_k) − S[0, p]`` for the P rows θ_p of ``thetas``.
+    """
+    P, n = thetas.shape
+    N = d.N
+    nd = N - n
+    S = np.empty((nd + 1, P, N, N))
+    q = np.zeros(N)
+    for p in range(P):
+        for i in range(n):
+            q[i] = thetas[p, i]
+        for i in range(nd):
+            q[n + i] = 0.0
+        S[0, p] = mass_matrix_generic(q, d)
+        for k in range(nd):
+            q[n + k] = 1.0
+            Mk = mass_matrix_generic(q, d)
+            q[n + k] = 0.0
+            for i in range(N):
+                for j in range(N):
+                    S[k + 1, p, i, j] = Mk[i, j] - S[0, p, i, j]
+    return S
+
+
+@njit(cache=True, nogil=True)
+def fit_error(Q, generic, fast):
+    """Largest ``max|M_fast − M| / max|M|`` over the rows of Q (the fit's check)."""
+    worst = 0.0
+    for p in range(Q.shape[0]):
+        ref = mass_matrix_generic(Q[p], generic)
+        M = mass_matrix(Q[p], fast)
+        err = np.abs(M - ref).max() / np.abs(ref).max()
+        if not (err <= worst):  # NaN counts as the worst
+            worst = err
+    return worst
+
+
+@njit(cache=True, nogil=True)
 def momentum(q, v, d):
     """M(q) v without forming M (O(N) per basis row instead of O(N²))."""
     X0, X1 = _jacobians(q, d)

@@ -106,14 +106,12 @@ class FlexibleArm:
         off = np.cumsum([self.n, *self.n_modes[:-1]]).astype(np.int64)
         self._off = off
         self.data = self._build_data()
-        M0 = self.mass_matrix(np.zeros(self.N))
-        try:
-            np.linalg.cholesky(M0)
-        except np.linalg.LinAlgError:
+        z = np.zeros(self.N)
+        if not kn.cholesky_solve(kn.mass_matrix(z, self.data), z)[1]:
             raise ParameterError(
                 "FlexibleArm: the mass matrix is singular at rest; every link needs mass and "
                 "the first joint needs inertia beyond it"
-            ) from None
+            )
 
     # ------------------------------------------------------------------ layout
     @property
@@ -224,21 +222,11 @@ class FlexibleArm:
         Phi = np.ones((P, nb))
         Phi[:, 1::2] = np.cos(s)
         Phi[:, 2::2] = np.sin(s)
+        # samples M(θ_p, 0) and M(θ_p, e_k) − M(θ_p, 0), all in one compiled call
+        S = kn.fit_samples(thetas, data)
         coef = np.zeros((nb, nd + 1, N, N))
-        base = np.array(
-            [kn.mass_matrix_generic(np.concatenate([th, np.zeros(nd)]), data) for th in thetas]
-        )
-        coef[:, 0] = np.linalg.lstsq(Phi, base.reshape(P, -1), rcond=None)[0].reshape(nb, N, N)
-        for k in range(nd):
-            dk = np.zeros(nd)
-            dk[k] = 1.0
-            Mk = (
-                np.array([kn.mass_matrix_generic(np.concatenate([th, dk]), data) for th in thetas])
-                - base
-            )
-            coef[:, k + 1] = np.linalg.lstsq(Phi, Mk.reshape(P, -1), rcond=None)[0].reshape(
-                nb, N, N
-            )
+        for k in range(nd + 1):  # one solve per k: bitwise the coefficients of one at a time
+            coef[:, k] = np.linalg.lstsq(Phi, S[k].reshape(P, -1), rcond=None)[0].reshape(nb, N, N)
         coef[np.abs(coef) < 1e-15 * np.abs(coef).max()] = 0.0
         flat = np.ascontiguousarray(coef.reshape(nb * (nd + 1), N * N))
         rows, cols = np.nonzero(flat)
@@ -256,12 +244,14 @@ class FlexibleArm:
             lp_r=lp_r,
             lp_c=lp_c,
         )
-        for _ in range(5):
-            q = np.concatenate([rng.uniform(-np.pi, np.pi, n), rng.uniform(-0.05, 0.05, nd)])
-            ref = kn.mass_matrix_generic(q, data)
-            err = np.abs(kn.mass_matrix(q, fast) - ref).max() / np.abs(ref).max()
-            if not err < 1e-12:  # pragma: no cover - would mean the basis is incomplete
-                return data
+        Q = np.array(
+            [
+                np.concatenate([rng.uniform(-np.pi, np.pi, n), rng.uniform(-0.05, 0.05, nd)])
+                for _ in range(5)
+            ]
+        )
+        if not kn.fit_error(Q, data, fast) < 1e-12:  # pragma: no cover - incomplete basis
+            return data
         return fast
 
     # --------------------------------------------------------------- checking

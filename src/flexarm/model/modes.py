@@ -18,7 +18,7 @@ exponential written as e^{β(x-l)}) so that they stay accurate up to βl ≈ 20.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 from scipy.optimize import brentq
@@ -26,6 +26,46 @@ from scipy.optimize import brentq
 from .params import ArmParams
 
 _N_QUAD = 240  # Gauss-Legendre nodes per link: exact to round-off for beta*l <= 20
+_SCAN_END = 200.0  # the root scan gives up beyond λ = 200 (cannot happen for physical loads)
+
+
+@lru_cache(maxsize=1)
+def _gauss_legendre() -> tuple[np.ndarray, np.ndarray]:
+    """The ``_N_QUAD``-node Gauss-Legendre rule on [-1, 1] (nodes, weights), read-only.
+
+    Bitwise ``numpy.polynomial.legendre.leggauss(_N_QUAD)``, stored in :mod:`._gauss240`
+    and decoded once per process (an eigenvalue problem per link was most of the cost of
+    building an arm, and slow under load).
+    """
+    from ._gauss240 import N_NODES, NODES_HEX, WEIGHTS_HEX
+
+    assert N_NODES == _N_QUAD
+    x = np.array([float.fromhex(h) for h in NODES_HEX])
+    w = np.array([float.fromhex(h) for h in WEIGHTS_HEX])
+    x.flags.writeable = False
+    w.flags.writeable = False
+    return x, w
+
+
+@lru_cache(maxsize=1)
+def _scan_grid() -> np.ndarray:
+    """The points λ of the frequency-root scan, up to the first beyond ``_SCAN_END``.
+
+    Step 1 % of λ from 1e-6 up to λ = 1 (heavy tip loads put modes close to 0), then
+    0.01; built by the same sequence of floating-point additions as a point-by-point
+    scan (``np.add.accumulate`` adds left to right), once per process, read-only.
+    """
+    pts = [1e-6]
+    lo = 1e-6
+    while lo < 1.0:
+        lo = lo + min(0.01, 0.01 * lo)
+        pts.append(lo)
+    n_lin = int(np.ceil((_SCAN_END - lo) / 0.01)) + 2
+    lin = np.add.accumulate(np.concatenate([[lo], np.full(n_lin, 0.01)]))
+    lin = lin[: int(np.searchsorted(lin, _SCAN_END, side="right")) + 1]
+    grid = np.concatenate([pts[:-1], lin])
+    grid.flags.writeable = False
+    return grid
 
 
 def frequency_function(lam: float, mu: float, j: float) -> float:
@@ -48,25 +88,42 @@ def frequency_function(lam: float, mu: float, j: float) -> float:
 
 
 def frequency_roots(n_roots: int, mu: float = 0.0, j: float = 0.0) -> np.ndarray:
-    """First ``n_roots`` roots βl of the clamped-mass frequency equation, ascending."""
-    roots: list[float] = []
+    """First ``n_roots`` roots βl of the clamped-mass frequency equation, ascending.
+
+    Scan of :func:`frequency_function` over :func:`_scan_grid` (step 1 % of λ below
+    λ = 1, 0.01 above: roots are then at least ~π/2 apart) for sign changes, each bracket
+    refined by ``brentq``.  The scan is vectorised; values too close to zero for the
+    vectorised and the scalar evaluation to be sure to agree in sign are recomputed with
+    the scalar one, so the brackets (hence the roots) are those of a point-by-point scan.
+    """
     if n_roots <= 0:
         return np.zeros(0)
-    # scan with a step of 1 % of λ below λ = 1 (very heavy tip loads put modes close to 0)
-    # and 0.01 above (roots are then at least ~π/2 apart), refine each bracket by brentq
-    lo = 1e-6
-    f_lo = frequency_function(lo, mu, j)
-    while len(roots) < n_roots:
-        hi = lo + min(0.01, 0.01 * lo) if lo < 1.0 else lo + 0.01
-        f_hi = frequency_function(hi, mu, j)
-        if f_lo == 0.0:
-            roots.append(lo)
-        elif f_lo * f_hi < 0.0:
-            roots.append(brentq(frequency_function, lo, hi, args=(mu, j), xtol=1e-15, rtol=1e-15))
-        lo, f_lo = hi, f_hi
-        if lo > 200.0:  # pragma: no cover - cannot happen for physical loads
+    grid = _scan_grid()
+    roots: list[float] = []
+    start = 0
+    # first chunk: tip loads lower the roots below the clamped-free ones, ≈ (k - 1/2)π
+    lam_hi = (n_roots + 0.5) * np.pi
+    while True:
+        stop = min(int(np.searchsorted(grid, lam_hi)) + 1, grid.size)
+        lam = grid[start:stop]
+        f = frequency_function(lam, mu, j)
+        size = 1.0 + mu * lam + j * lam**3 + mu * j * lam**4  # scale of the terms
+        for k in np.flatnonzero(~(np.abs(f) > 1e-8 * size)):
+            f[k] = frequency_function(float(lam[k]), mu, j)
+        for k in np.flatnonzero((f[:-1] == 0.0) | (f[:-1] * f[1:] < 0.0)):
+            lo, hi = float(lam[k]), float(lam[k + 1])
+            if f[k] == 0.0:
+                roots.append(lo)
+            else:
+                roots.append(
+                    brentq(frequency_function, lo, hi, args=(mu, j), xtol=1e-15, rtol=1e-15)
+                )
+            if len(roots) == n_roots:
+                return np.array(roots)
+        if stop >= grid.size:  # pragma: no cover - cannot happen for physical loads
             raise RuntimeError("frequency_roots: no convergence")
-    return np.array(roots[:n_roots])
+        start = stop - 1
+        lam_hi += 2.0 * np.pi
 
 
 @dataclass(frozen=True)
@@ -98,38 +155,48 @@ class LinkModes:
         return self.rho * self.length
 
     def shapes(self, x, derivative: int = 0) -> np.ndarray:
-        """φ_j^(derivative)(x) for every mode; returns shape (m, len(x)).  x in metres."""
+        """φ_j^(derivative)(x) for every mode; returns shape (m, len(x)).  x in metres.
+
+        All modes at once (broadcast over (m, len(x))); elementwise the same operations
+        as one mode at a time.
+        """
         x = np.atleast_1d(np.asarray(x, dtype=float))
-        out = np.empty((self.n_modes, x.size))
-        for k in range(self.n_modes):
-            bt = self.beta[k]
-            a, b, p = self.coef[k]
-            q = b - a
-            lam = bt * self.length
-            bx = bt * x
-            # (a sinh βx + b cosh βx)/cosh βl = (P e^{βx}/cosh βl + Q e^{-βx})/2, overflow-free
-            grow = 2.0 * np.exp(bx - lam) / (1.0 + np.exp(-2.0 * lam))
-            decay = np.exp(-bx)
-            s, c = np.sin(bx), np.cos(bx)
-            d = derivative % 4
-            if d == 0:
-                trig = a * s + b * c
-            elif d == 1:
-                trig = a * c - b * s
-            elif d == 2:
-                trig = -a * s - b * c
-            else:
-                trig = -a * c + b * s
-            sign_decay = 1.0 if derivative % 2 == 0 else -1.0
-            hyper = -(p * grow + sign_decay * q * decay) / 2.0
-            out[k] = bt**derivative * (trig + hyper)
-        return out
+        if self.n_modes == 0:
+            return np.empty((0, x.size))
+        bt = self.beta[:, None]
+        a = self.coef[:, 0:1]
+        b = self.coef[:, 1:2]
+        p = self.coef[:, 2:3]
+        q = b - a
+        lam = bt * self.length
+        bx = bt * x[None, :]
+        # (a sinh βx + b cosh βx)/cosh βl = (P e^{βx}/cosh βl + Q e^{-βx})/2, overflow-free
+        grow = 2.0 * np.exp(bx - lam) / (1.0 + np.exp(-2.0 * lam))
+        decay = np.exp(-bx)
+        s, c = np.sin(bx), np.cos(bx)
+        d = derivative % 4
+        if d == 0:
+            trig = a * s + b * c
+        elif d == 1:
+            trig = a * c - b * s
+        elif d == 2:
+            trig = -a * s - b * c
+        else:
+            trig = -a * c + b * s
+        sign_decay = 1.0 if derivative % 2 == 0 else -1.0
+        hyper = -(p * grow + sign_decay * q * decay) / 2.0
+        return bt**derivative * (trig + hyper)
 
     @cached_property
     def _quad(self) -> tuple[np.ndarray, np.ndarray]:
-        xg, wg = np.polynomial.legendre.leggauss(_N_QUAD)
+        xg, wg = _gauss_legendre()
         x = 0.5 * self.length * (xg + 1.0)
         return x, 0.5 * self.length * wg
+
+    @cached_property
+    def _phi_quad(self) -> np.ndarray:
+        """φ_j at the quadrature nodes, shape (m, _N_QUAD), shared by v, w and Z."""
+        return self.shapes(self._quad[0])
 
     @cached_property
     def tip_value(self) -> np.ndarray:
@@ -144,21 +211,19 @@ class LinkModes:
     @cached_property
     def v(self) -> np.ndarray:
         """∫ρφ_j dx (kg), shape (m,)."""
-        x, w = self._quad
-        return self.rho * self.shapes(x) @ w
+        return self.rho * self._phi_quad @ self._quad[1]
 
     @cached_property
     def w(self) -> np.ndarray:
         """∫ρ x φ_j dx (kg m), shape (m,)."""
         x, w = self._quad
-        return self.rho * self.shapes(x) @ (w * x)
+        return self.rho * self._phi_quad @ (w * x)
 
     @cached_property
     def Z(self) -> np.ndarray:
         """∫ρ φ_j φ_k dx (kg), shape (m, m)."""
-        x, w = self._quad
-        phi = self.shapes(x)
-        return self.rho * (phi * w) @ phi.T
+        phi = self._phi_quad
+        return self.rho * (phi * self._quad[1]) @ phi.T
 
     @cached_property
     def bending(self) -> np.ndarray:
