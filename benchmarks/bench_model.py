@@ -24,6 +24,19 @@ the three variants interleaved); the table shows the median over ``--repeats`` b
 and the same ratios measured in process CPU time (``time.process_time``), which is less
 sensitive to other load on a shared machine.  The numpy model is checked against flexarm
 (relative error <= 1e-10) before anything is timed.
+
+Two more tables (issue 6):
+
+* **arm build**: wall time of ``FlexibleArm(paper_arm(n_modes=2, damping_ratio=0.02))``
+  (parameters included) and of the 3-link x 3-mode arm; the first build in the process
+  (quadrature table decoding, numba cache loading) is reported separately, then the
+  median (and min) over ``--build-repeats`` builds;
+* **fast forward dynamics**: per-call cost of the simulator's innermost call, the original
+  ``forward_dynamics_fast`` (allocating) against ``forward_dynamics_fast_ws`` (caller's
+  buffers), each in a numba loop over the same 64 states with the arm's arrays hoisted
+  out of the loop; the cost of the loop alone (copying the state into the input buffers)
+  is shown too, and subtracted in the "kernel only" column.  When the installed flexarm
+  has no ``forward_dynamics_fast_ws`` (an older version) only the original is timed.
 """
 
 from __future__ import annotations
@@ -73,6 +86,67 @@ def _loop_s(Q, QD, TAU, d, reps):
         S = kn.bias_forces(Q[i], QD[i], d)
         acc += S[0]
     return acc
+
+
+@njit
+def _loop_copy(Q, QD, TAU, d, reps):
+    """The benchmark loop without any model call: copies the state into the buffers."""
+    N, n = d.N, d.n
+    q, qd, tau = np.empty(N), np.empty(N), np.empty(n)
+    acc = 0.0
+    R = Q.shape[0]
+    for it in range(reps):
+        i = it % R
+        for k in range(N):
+            q[k] = Q[i, k]
+            qd[k] = QD[i, k]
+        for k in range(n):
+            tau[k] = TAU[i, k]
+        acc += q[it % N] + qd[0] + tau[0]
+    return acc
+
+
+@njit
+def _loop_fd_fast(Q, QD, TAU, d, reps):
+    N, n = d.N, d.n
+    ang, coef, nz_ij, nz_v, nz_blk, K, D = d.ang, d.coef, d.nz_ij, d.nz_v, d.nz_blk, d.K, d.D
+    q, qd, tau = np.empty(N), np.empty(N), np.empty(n)
+    acc = 0.0
+    R = Q.shape[0]
+    for it in range(reps):
+        i = it % R
+        for k in range(N):
+            q[k] = Q[i, k]
+            qd[k] = QD[i, k]
+        for k in range(n):
+            tau[k] = TAU[i, k]
+        qdd, ok = kn.forward_dynamics_fast(q, qd, tau, n, ang, coef, nz_ij, nz_v, nz_blk, K, D)
+        acc += qdd[0] + ok
+    return acc
+
+
+HAVE_WS = hasattr(kn, "forward_dynamics_fast_ws")
+if HAVE_WS:
+
+    @njit
+    def _loop_fd_ws(Q, QD, TAU, d, reps):
+        N, n = d.N, d.n
+        ang, lp_r, lp_c, K, D = d.ang, d.lp_r, d.lp_c, d.K, d.D
+        q, qd, tau = np.empty(N), np.empty(N), np.empty(n)
+        ws = kn.fd_workspace(d)
+        qdd = np.empty(N)
+        acc = 0.0
+        R = Q.shape[0]
+        for it in range(reps):
+            i = it % R
+            for k in range(N):
+                q[k] = Q[i, k]
+                qd[k] = QD[i, k]
+            for k in range(n):
+                tau[k] = TAU[i, k]
+            ok = kn.forward_dynamics_fast_ws(q, qd, tau, n, ang, lp_r, lp_c, K, D, ws, qdd)
+            acc += qdd[0] + ok
+        return acc
 
 
 def calibrate(block, target_s=0.1):
@@ -167,6 +241,71 @@ def bench_arm(label, arm, repeats):
     return rows
 
 
+def bench_fast_fd(label, arm, repeats):
+    """Per-call µs of the original fast forward dynamics and of the workspace variant."""
+    d = arm.data
+    states = random_states(arm.N, arm.n, N_STATES, np.random.default_rng(1))
+    Q = np.ascontiguousarray([s[0] for s in states])
+    QD = np.ascontiguousarray([s[1] for s in states])
+    TAU = np.ascontiguousarray([s[2] for s in states])
+    loops = {"loop alone": _loop_copy, "forward_dynamics_fast": _loop_fd_fast}
+    if HAVE_WS:
+        loops["forward_dynamics_fast_ws"] = _loop_fd_ws
+        ref, _ = kn.forward_dynamics_fast(
+            Q[0], QD[0], TAU[0], d.n, d.ang, d.coef, d.nz_ij, d.nz_v, d.nz_blk, d.K, d.D
+        )
+        out = np.empty(arm.N)
+        kn.forward_dynamics_fast_ws(
+            Q[0], QD[0], TAU[0], d.n, d.ang, d.lp_r, d.lp_c, d.K, d.D, kn.fd_workspace(d), out
+        )
+        assert np.abs(out - ref).max() <= 1e-13 * np.abs(ref).max()
+    for loop in loops.values():
+        loop(Q, QD, TAU, d, 1)
+    t = per_call_us(
+        {k: (lambda reps, loop=loop: loop(Q, QD, TAU, d, reps)) for k, loop in loops.items()},
+        repeats,
+    )
+    base_w = t["loop alone"][0]
+    print(f"\n{label}: fast forward dynamics (N = {arm.N}), per call in a numba loop")
+    print(f"  {'':26}{'wall':>9}{'CPU':>9}{'kernel only (wall)':>20}")
+    for k, (w, c) in t.items():
+        extra = "" if k == "loop alone" else f"{w - base_w:17.3f}µs"
+        print(f"  {k:<26}{w:7.3f}µs{c:7.3f}µs{extra}")
+    if HAVE_WS:
+        (ow, oc), (nw, nc) = t["forward_dynamics_fast"], t["forward_dynamics_fast_ws"]
+        print(
+            f"  ratio old/new: {ow / nw:.2f}x wall, {oc / nc:.2f}x CPU, "
+            f"{(ow - base_w) / max(nw - base_w, 1e-9):.2f}x kernel only"
+        )
+
+
+def bench_build(repeats):
+    """Arm construction: first build in the process, then the median over ``repeats``."""
+    cases = {
+        "FlexibleArm(paper_arm(2 modes))": lambda: flexarm.FlexibleArm(
+            flexarm.paper_arm(n_modes=2, damping_ratio=0.02)
+        ),
+        "3 links x 3 modes": arm_3x3,
+    }
+    rows = []
+    for label, make in cases.items():
+        t0 = time.perf_counter()
+        make()
+        cold = time.perf_counter() - t0
+        wall, cpu = [], []
+        for _ in range(repeats):
+            w0, c0 = time.perf_counter(), time.process_time()
+            make()
+            wall.append(time.perf_counter() - w0)
+            cpu.append(time.process_time() - c0)
+        rows.append((label, cold, statistics.median(wall), min(wall), statistics.median(cpu)))
+    print(f"arm build, ms (first build in this process, then {repeats} builds)")
+    print(f"  {'':34}{'first':>9}{'median':>9}{'min':>9}{'CPU med':>9}")
+    for label, cold, med, lo, cpu in rows:
+        print(f"  {label:<34}{cold * 1e3:9.2f}{med * 1e3:9.3f}{lo * 1e3:9.3f}{cpu * 1e3:9.3f}")
+    return rows
+
+
 def compile_times():
     """First calls (numba compilation, or loading numba's on-disk cache), in seconds."""
     out = {}
@@ -193,7 +332,10 @@ def compile_times():
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description="flexarm model kernels versus numpy")
     ap.add_argument("--repeats", type=int, default=9, help="timed blocks per variant (median)")
+    ap.add_argument("--build-repeats", type=int, default=51, help="arm builds timed (median)")
     args = ap.parse_args(argv)
+    bench_build(args.build_repeats)
+    print()
     arm, ct = compile_times()
     print("first calls (numba JIT, or numba cache load when the cache is valid), s:")
     for label, t in ct.items():
@@ -201,6 +343,8 @@ def main(argv=None) -> int:
     print(f"\nper-call time, median of {args.repeats} blocks (time.perf_counter)")
     bench_arm("paper arm (2 links x 2 modes)", arm, args.repeats)
     bench_arm("3 links x 3 modes", arm_3x3(), args.repeats)
+    bench_fast_fd("paper arm (2 links x 2 modes)", arm, args.repeats)
+    bench_fast_fd("3 links x 3 modes", arm_3x3(), args.repeats)
     return 0
 
 
