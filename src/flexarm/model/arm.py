@@ -233,8 +233,8 @@ class FlexibleArm:
         blk = np.searchsorted(rows, np.arange(flat.shape[0] + 1)).astype(np.int64)
         # blocks with non-zeros, lower triangles packed, for forward_dynamics_fast_ws
         lp_r = np.flatnonzero(blk[1:] > blk[:-1]).astype(np.int64)
-        il, jl = np.tril_indices(N)
-        lp_c = np.ascontiguousarray(flat[lp_r][:, il * N + jl])
+        lower = np.flatnonzero(np.tri(N, dtype=bool))  # i*N + j, i >= j, row by row
+        lp_c = np.ascontiguousarray(flat[lp_r][:, lower])
         fast = data._replace(
             fast=True,
             coef=flat,

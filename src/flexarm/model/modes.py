@@ -194,14 +194,23 @@ class LinkModes:
         return x, 0.5 * self.length * wg
 
     @cached_property
+    def _phi_nodes_tip(self) -> np.ndarray:
+        """φ_j at the quadrature nodes and at the tip x = l, shape (m, _N_QUAD + 1).
+
+        One evaluation for both (the shapes are evaluated point by point, so each column
+        is what a separate call would give).
+        """
+        return self.shapes(np.append(self._quad[0], self.length))
+
+    @cached_property
     def _phi_quad(self) -> np.ndarray:
         """φ_j at the quadrature nodes, shape (m, _N_QUAD), shared by v, w and Z."""
-        return self.shapes(self._quad[0])
+        return np.ascontiguousarray(self._phi_nodes_tip[:, :-1])
 
     @cached_property
     def tip_value(self) -> np.ndarray:
         """φ_j(l) (dimensionless shape value at the tip), shape (m,)."""
-        return self.shapes(self.length, 0)[:, 0]
+        return self._phi_nodes_tip[:, -1].copy()
 
     @cached_property
     def tip_slope(self) -> np.ndarray:
@@ -289,8 +298,8 @@ def link_modes(
     raw = LinkModes(length, rho, EI, tip_mass, tip_inertia, beta, omega, coef)
     if n_modes == 0:
         return raw
-    x, w = raw._quad
-    phi = raw.shapes(x)
+    w = raw._quad[1]
+    phi = raw._phi_quad
     gen_mass = rho * (phi**2) @ w + tip_mass * raw.tip_value**2 + tip_inertia * raw.tip_slope**2
     scale = np.sqrt(rho * length / gen_mass)
     scale = scale * np.sign(phi @ w)  # ∫ρφ > 0
