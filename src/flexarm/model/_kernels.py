@@ -328,8 +328,9 @@ def fit_error(Q, generic, fast):
         ref = mass_matrix_generic(Q[p], generic)
         M = mass_matrix(Q[p], fast)
         err = np.abs(M - ref).max() / np.abs(ref).max()
-        if not (err <= worst):  # NaN counts as the worst
-            worst = err
+        if not (err == err):  # NaN: the fit is unusable
+            return np.inf
+        worst = max(worst, err)
     return worst
 
 
