@@ -94,14 +94,8 @@ def _cmd_analyze(args) -> int:
 
 
 def _cmd_sweep(args) -> int:
-    import signal
+    from .sweep import run_sweep  # SIGINT / SIGTERM end it after the chunk in progress
 
-    from .sweep import run_sweep
-
-    def _term(signum, frame):  # SIGTERM: stop like Ctrl-C; finished chunks are on disk
-        raise KeyboardInterrupt
-
-    signal.signal(signal.SIGTERM, _term)
     if args.workers is not None and args.workers < 1:
         raise _UsageError(f"--workers must be an integer >= 1, got {args.workers}")
     out = Path(args.out) if args.out else Path("results") / Path(args.file).stem

@@ -107,11 +107,12 @@ def test_kill_and_resume_give_the_uninterrupted_result(serial, tmp_path):
     assert len(list((tmp_path / "chunks").glob("chunk-*.json"))) == 2 + 2  # 4 + 3 samples left
 
 
-def test_sigterm_then_resume(serial, tmp_path):
+def test_sigterm_then_resume(tmp_path):
     """A real kill: SIGTERM to `flexarm sweep` after its first chunk, then --resume."""
-    _, ds = serial
+    spec = small_spec(samples=20)  # 40 samples of 4 s: a few seconds on one worker
+    spec["set"] = {"sim.t_final": 4.0}
     f = tmp_path / "s.toml"
-    f.write_text(_toml(small_spec()))
+    f.write_text(_toml(spec))
     out = tmp_path / "out"
     env = {**os.environ, "PYTHONPATH": SRC + os.pathsep + os.environ.get("PYTHONPATH", "")}
     cmd = [
@@ -131,9 +132,9 @@ def test_sigterm_then_resume(serial, tmp_path):
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and proc.poll() is None:
-        if list((out / "chunks").glob("chunk-*.json")) if (out / "chunks").exists() else []:
+        if (out / "chunks").exists() and any((out / "chunks").glob("chunk-*.json")):
             break
-        time.sleep(0.05)
+        time.sleep(0.01)
     if proc.poll() is not None:
         pytest.fail(f"sweep ended before it could be killed: {proc.communicate()}")
     proc.send_signal(signal.SIGTERM)
@@ -141,12 +142,12 @@ def test_sigterm_then_resume(serial, tmp_path):
     assert proc.returncode == 1, err
     assert b"--resume" in err
     n_done = len(list((out / "chunks").glob("chunk-*.json")))
-    assert 1 <= n_done < 6
+    assert 1 <= n_done < 40
     r = subprocess.run([*cmd, "--resume"], env=env, capture_output=True, timeout=300)
     assert r.returncode == 0, r.stderr
     nc = xr.open_dataset(out / "sweep.nc", engine="h5netcdf")
     try:
-        assert_same_results(nc.load(), ds)
+        assert_same_results(nc.load(), run_sweep(spec, workers=2))
     finally:
         nc.close()
 

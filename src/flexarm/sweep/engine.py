@@ -364,6 +364,38 @@ def run_sweep(
     else:
         chunk_dir, done = None, {}
     missing = [i for i in range(spec.n_samples) if i not in done]
+    stop = threading.Event()
+    with _stop_on_signals(stop):
+        return _run(
+            spec,
+            out,
+            n_workers,
+            scheduler,
+            chunk_size,
+            chunk_dir,
+            done,
+            missing,
+            progress,
+            report,
+            stop,
+            _fail_after_chunks,
+        )
+
+
+def _run(
+    spec,
+    out,
+    n_workers,
+    scheduler,
+    chunk_size,
+    chunk_dir,
+    done,
+    missing,
+    progress,
+    report,
+    stop,
+    _fail_after_chunks,
+):
     t_start = time.perf_counter()
     executor = _executor(scheduler, n_workers, spec.cfg)
     t0 = time.perf_counter()
@@ -393,6 +425,8 @@ def run_sweep(
                 bar.set_postfix(failed=failures, refresh=False)
             if _fail_after_chunks is not None and written >= _fail_after_chunks:
                 raise KeyboardInterrupt(f"simulated kill after {written} chunks")
+            if stop.is_set():
+                raise KeyboardInterrupt(f"stopped by a signal after {written} chunks")
         if bar is not None:
             bar.close()
     finally:
@@ -417,6 +451,32 @@ def run_sweep(
     if out is not None:
         write_outputs(out, spec, ds, report=report)
     return ds
+
+
+@contextlib.contextmanager
+def _stop_on_signals(stop: threading.Event):
+    """SIGINT / SIGTERM set ``stop`` (the sweep ends after the chunk in progress); a second
+    signal interrupts at once.  A Python signal handler cannot raise reliably while a
+    compiled loop runs (numba swallows the exception), hence the flag."""
+    import signal
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = {}
+
+    def handler(signum, frame):
+        if stop.is_set():
+            raise KeyboardInterrupt
+        stop.set()
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        old[sig] = signal.signal(sig, handler)
+    try:
+        yield
+    finally:
+        for sig, h in old.items():
+            signal.signal(sig, h)
 
 
 def _bar(progress: bool, total: int, initial: int):
