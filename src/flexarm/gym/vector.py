@@ -120,7 +120,8 @@ class FlexibleArmVectorEnv(gymnasium.vector.VectorEnv):
 
     # ------------------------------------------------------------------- api
     def reset(self, *, seed=None, options: dict | None = None):
-        super().reset(seed=seed)
+        if seed is None or isinstance(seed, int):
+            super().reset(seed=seed)
         B = self.num_envs
         if seed is None:
             seeds = [None] * B
