@@ -84,7 +84,9 @@ def test_same_seed_same_actions_same_episode_bitwise():
     rng = np.random.default_rng(5)
     actions = rng.uniform(-1.5, 1.5, (20, 2))
     kw = dict(
-        FAST, randomize={"payload_mass": [0.05, 0.3], "flexural_rigidity": [8, 12]}, initial_noise=0.05
+        FAST,
+        randomize={"payload_mass": [0.05, 0.3], "flexural_rigidity": [8, 12]},
+        initial_noise=0.05,
     )
     a = rollout(fg.FlexibleArmEnv(**kw), actions, seed=11)
     b = rollout(fg.FlexibleArmEnv(**kw), actions, seed=11)
@@ -92,7 +94,7 @@ def test_same_seed_same_actions_same_episode_bitwise():
     c = rollout(fg.FlexibleArmEnv(**kw), actions, seed=12)
     assert not np.array_equal(a[-1][0], c[-1][0])
     # the global NumPy generator plays no part
-    np.random.seed(0)
+    np.random.seed(0)  # noqa: NPY002
     d = rollout(fg.FlexibleArmEnv(**kw), actions, seed=11)
     same(a, d)
 
@@ -234,7 +236,7 @@ def test_reward_components_add_up_and_match_their_definitions():
 def test_divergence_terminates_with_a_finite_observation():
     env = fg.FlexibleArmEnv(task="regulation", target=0.0, torque_limit=50.0, max_state=2.0)
     obs, _ = env.reset(seed=0)
-    for k in range(500):
+    for k in range(500):  # noqa: B007
         obs, r, term, trunc, info = env.step(np.array([1.0, -1.0]))
         assert np.all(np.isfinite(obs)) and env.observation_space.contains(obs)
         assert np.isfinite(r)
@@ -277,7 +279,10 @@ def test_render_rgb_array_draws_the_arm():
         (dict(control_period=0.0), "control_period must be positive"),
         (dict(control_period=0.01, dt=0.003), "integer multiple of dt"),
         (dict(randomize={"payload_mass": [0.3, 0.05]}), "payload_mass range has low > high"),
-        (dict(randomize={"payload_mas": [0.1, 0.2]}), "unknown parameter 'payload_mas'.*payload_mass"),
+        (
+            dict(randomize={"payload_mas": [0.1, 0.2]}),
+            "unknown parameter 'payload_mas'.*payload_mass",
+        ),
         (dict(randomize={"payload_mass": [0.1]}), r"range \[low, high\]"),
         (dict(reward_weights={"tracking": -1.0}), "tracking must be >= 0"),
         (dict(reward_weights={"speed": 1.0}), "unknown reward weight"),

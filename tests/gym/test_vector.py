@@ -7,9 +7,9 @@ import pytest
 
 gym = pytest.importorskip("gymnasium")
 
-import flexarm.gym as fg  # noqa: E402
 from gymnasium.vector import AutoresetMode, SyncVectorEnv  # noqa: E402
 
+import flexarm.gym as fg  # noqa: E402
 from flexarm.errors import ParameterError  # noqa: E402
 
 # short episodes, a small max_state (some sub-environments diverge), randomised parameters
@@ -64,7 +64,9 @@ def test_vector_is_bitwise_the_sync_vector_env(workers):
         a[: B // 2] *= 0.1  # gentle on half of them: those reach the episode length
         v = native.step(a)
         s = sync.step(a)
-        for name, x, y in zip(("obs", "reward", "terminated", "truncated"), v[:4], s[:4], strict=True):
+        for name, x, y in zip(
+            ("obs", "reward", "terminated", "truncated"), v[:4], s[:4], strict=True
+        ):
             assert x.dtype == y.dtype, name
             assert np.array_equal(x, y), f"{name} at step {k}"
         _compare(v[4], s[4], f"info at step {k}")

@@ -15,9 +15,7 @@ from __future__ import annotations
 try:
     import gymnasium
 except ImportError as exc:  # pragma: no cover - depends on the installation
-    raise ImportError(
-        "flexarm.gym needs gymnasium: pip install 'flexarm[gym]'"
-    ) from exc
+    raise ImportError("flexarm.gym needs gymnasium: pip install 'flexarm[gym]'") from exc
 
 from ._task import COMPONENTS, PARAM_NAMES, RewardWeights
 from .env import FlexibleArmEnv

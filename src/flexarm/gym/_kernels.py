@@ -110,7 +110,9 @@ def reward_components(ad, rd, x, t, a, a_prev, w, diverged, comps):
 
 
 @njit(cache=True, nogil=True)
-def env_step(ad, dd, rd, x, k, Ts, nsub, action, a_prev, torque_limit, max_state, w, obs, comps, tips):
+def env_step(
+    ad, dd, rd, x, k, Ts, nsub, action, a_prev, torque_limit, max_state, w, obs, comps, tips
+):
     """Step one environment from sample k to k + 1 in place; returns (status, component).
 
     ``x`` (2N,) becomes the state at t_{k+1} (the last finite state when the plant
@@ -138,7 +140,26 @@ def env_step(ad, dd, rd, x, k, Ts, nsub, action, a_prev, torque_limit, max_state
 
 @njit(cache=True, nogil=True)
 def batch_step(
-    ads, dds, rds, X, K, Ts, nsub, A, Aprev, torque_limit, max_state, w, mask, lo, hi, OBS, COMPS, TIPS, ST, COMP
+    ads,
+    dds,
+    rds,
+    X,
+    K,
+    Ts,
+    nsub,
+    A,
+    Aprev,
+    torque_limit,
+    max_state,
+    w,
+    mask,
+    lo,
+    hi,
+    OBS,
+    COMPS,
+    TIPS,
+    ST,
+    COMP,
 ):
     """:func:`env_step` for every environment i in [lo, hi) with mask[i] (typed lists of data)."""
     for i in range(lo, hi):

@@ -49,7 +49,12 @@ class ArmRenderer:
         ]
         (joints,) = ax.plot([], [], marker="o", markersize=5, color="k", linestyle="none")
         (goal,) = ax.plot(
-            [], [], marker="x", markersize=8, color=COLORS["trail"], linestyle="none",
+            [],
+            [],
+            marker="x",
+            markersize=8,
+            color=COLORS["trail"],
+            linestyle="none",
             label="reference (rigid)",
         )
         ax.legend(loc="upper right", fontsize="x-small")

@@ -20,7 +20,7 @@ from .. import _validation as v
 from ..control import SinusoidalReference
 from ..control.reference import RefData
 from ..errors import ParameterError
-from ..model import ArmParams, FlexibleArm, LinkParams, deluca_siciliano_arm, paper_arm
+from ..model import ArmParams, FlexibleArm, deluca_siciliano_arm, paper_arm
 from ..sim import SinusoidalDisturbance
 from ..sim.disturbance import DistData
 from . import _kernels as gk
@@ -180,8 +180,11 @@ def check_ranges(ranges, where: str) -> dict:
     for name, rng in ranges.items():
         _check_name(name, where)
         arr = np.asarray(rng, dtype=float) if not isinstance(rng, str) else np.zeros(0)
-        if arr.ndim == 0 or arr.shape[-1] != 2 or arr.ndim > 2 or (
-            arr.ndim == 2 and name in ARM_FIELDS
+        if (
+            arr.ndim == 0
+            or arr.shape[-1] != 2
+            or arr.ndim > 2
+            or (arr.ndim == 2 and name in ARM_FIELDS)
         ):
             raise ParameterError(
                 f"{where}: {name} must be a range [low, high]"
@@ -338,7 +341,9 @@ class Task:
                         f"{_OWNER}: reference dict takes amplitude (rad) and frequency (Hz), "
                         f"got {sorted(unknown)}"
                     )
-                amp = v.finite(_OWNER, "reference.amplitude", reference.get("amplitude", 0.1), "rad")
+                amp = v.finite(
+                    _OWNER, "reference.amplitude", reference.get("amplitude", 0.1), "rad"
+                )
                 f = v.nonnegative(
                     _OWNER, "reference.frequency", reference.get("frequency", 1.0), "Hz"
                 )
@@ -412,9 +417,7 @@ class Task:
             raise TypeError("reset: options must be a dict")
         bad = [k for k in options if k not in OPTION_KEYS and k != "reset_mask"]
         if bad:
-            raise ParameterError(
-                f"reset: unknown option(s) {bad}; valid: {', '.join(OPTION_KEYS)}"
-            )
+            raise ParameterError(f"reset: unknown option(s) {bad}; valid: {', '.join(OPTION_KEYS)}")
         ranges = dict(self.randomize)
         if options.get("randomize"):
             ranges.update(check_ranges(options["randomize"], "options['randomize']"))
@@ -443,7 +446,10 @@ class Task:
         rd = reference.data()
         if options.get("initial_state") is not None:
             x0 = v.vector(
-                "reset", "options['initial_state']", options["initial_state"], 2 * self.N,
+                "reset",
+                "options['initial_state']",
+                options["initial_state"],
+                2 * self.N,
                 "rad, m, rad/s, m/s",
             ).copy()
         else:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium
 import numpy as np
@@ -12,7 +12,6 @@ from ..errors import ParameterError
 from ..sim import _loop
 from . import _kernels as gk
 from ._task import COMPONENTS, Task
-
 
 _REASONS = {
     _loop.ST_MASS: "mass matrix not positive definite (deflection outside the model's range)",
@@ -72,7 +71,7 @@ class FlexibleArmEnv(gymnasium.Env):
     render_mode : {None, "rgb_array", "human"}
     """
 
-    metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array"], "render_fps": 30}
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 30}
 
     def __init__(self, *, render_mode: str | None = None, **kwargs) -> None:
         self.task = Task(**kwargs)
@@ -151,17 +150,28 @@ class FlexibleArmEnv(gymnasium.Env):
         ep = self.episode
         t = self.task
         st, comp = gk.env_step(
-            ep.arm.data, ep.dd, ep.rd, self._x, self._k, t.control_period, t.nsub, a,
-            self._a_prev, t.torque_limit, t.max_state, t.w, self._obs, self._comps, self._tips,
+            ep.arm.data,
+            ep.dd,
+            ep.rd,
+            self._x,
+            self._k,
+            t.control_period,
+            t.nsub,
+            a,
+            self._a_prev,
+            t.torque_limit,
+            t.max_state,
+            t.w,
+            self._obs,
+            self._comps,
+            self._tips,
         )
         self._k += 1
         terminated = st != 0
         truncated = (not terminated) and self._k >= t.n_steps
         if terminated:
             self._status = "diverged"
-            self._message = divergence_message(
-                int(st), int(comp), self.time, _state_names(ep.arm)
-            )
+            self._message = divergence_message(int(st), int(comp), self.time, _state_names(ep.arm))
         self._done = terminated or truncated
         c = self._comps
         reward = float(c[0]) + float(c[1]) + float(c[2]) + float(c[3]) + float(c[4])
@@ -176,7 +186,9 @@ class FlexibleArmEnv(gymnasium.Env):
             "q": self._x[:N].copy(),
             "qdot": self._x[N:].copy(),
             "tip_positions": self._tips.copy(),
-            "reward_components": {name: float(c) for name, c in zip(COMPONENTS, self._comps, strict=True)},
+            "reward_components": {
+                name: float(c) for name, c in zip(COMPONENTS, self._comps, strict=True)
+            },
             "status": self._status,
             "message": self._message,
         }

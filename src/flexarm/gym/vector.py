@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+import itertools
 from concurrent.futures import ThreadPoolExecutor
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium
 import numpy as np
@@ -34,7 +35,7 @@ class FlexibleArmVectorEnv(gymnasium.vector.VectorEnv):
     step releases the GIL); results do not depend on it.
     """
 
-    metadata: dict[str, Any] = {"autoreset_mode": AutoresetMode.NEXT_STEP}
+    metadata: ClassVar[dict[str, Any]] = {"autoreset_mode": AutoresetMode.NEXT_STEP}
 
     def __init__(self, num_envs: int = 1, *, workers: int = 1, render_mode=None, **kwargs):
         self.num_envs = v.integer("FlexibleArmVectorEnv", "num_envs", num_envs, 1)
@@ -170,8 +171,21 @@ class FlexibleArmVectorEnv(gymnasium.vector.VectorEnv):
         for i in np.flatnonzero(resetting):
             self._reset_one(int(i), None)
         self._ST[:] = 0
-        args = (self._ads, self._dds, self._rds, self._X, self._K, t.control_period, t.nsub, A,
-                self._Aprev, t.torque_limit, t.max_state, t.w, stepping)
+        args = (
+            self._ads,
+            self._dds,
+            self._rds,
+            self._X,
+            self._K,
+            t.control_period,
+            t.nsub,
+            A,
+            self._Aprev,
+            t.torque_limit,
+            t.max_state,
+            t.w,
+            stepping,
+        )
         outs = (self._OBS, self._COMPS, self._TIPS, self._ST, self._COMP)
         if self._pool is None or B < 2:
             gk.batch_step(*args, 0, B, *outs)
@@ -179,7 +193,7 @@ class FlexibleArmVectorEnv(gymnasium.vector.VectorEnv):
             edges = np.linspace(0, B, min(self.workers, B) + 1).astype(int)
             futs = [
                 self._pool.submit(gk.batch_step, *args, int(lo), int(hi), *outs)
-                for lo, hi in zip(edges[:-1], edges[1:], strict=True)
+                for lo, hi in itertools.pairwise(edges)
             ]
             for f in futs:
                 f.result()
@@ -193,7 +207,9 @@ class FlexibleArmVectorEnv(gymnasium.vector.VectorEnv):
             ep = self.episodes[i]
             self._status[i] = "diverged"
             self._message[i] = divergence_message(
-                int(self._ST[i]), int(self._COMP[i]), float(self._K[i] * t.control_period),
+                int(self._ST[i]),
+                int(self._COMP[i]),
+                float(self._K[i] * t.control_period),
                 _state_names(ep.arm),
             )
         self._autoreset = terminated | truncated
