@@ -329,3 +329,18 @@ def test_bad_action_is_rejected():
         env.step(np.array([np.nan, 0.0]))
     with pytest.raises(ParameterError, match="action must be 2 finite numbers"):
         env.step(np.zeros(3))
+
+
+def test_tabulated_reference_gives_the_same_episode_as_the_sinusoid():
+    from flexarm.control import SinusoidalReference, TabulatedReference
+
+    sin = SinusoidalReference.paper(2, amplitude=0.1)
+    tab = TabulatedReference.from_function(sin, 0.01, 21)
+    actions = np.random.default_rng(4).uniform(-1, 1, (20, 2))
+    a = rollout(fg.FlexibleArmEnv(task="tracking", reference=sin, **FAST), actions, seed=0)
+    b = rollout(fg.FlexibleArmEnv(task="tracking", reference=tab, **FAST), actions, seed=0)
+    same(a, b)
+    with pytest.raises(ParameterError, match="needs episode_length / control_period"):
+        fg.FlexibleArmEnv(task="tracking", reference=tab, episode_length=0.3)
+    with pytest.raises(ParameterError, match="sampled at the control period"):
+        fg.FlexibleArmEnv(task="tracking", reference=tab, control_period=0.02, **FAST)

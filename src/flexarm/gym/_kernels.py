@@ -29,8 +29,7 @@ N_COMPONENTS = 5  # tracking, deflection, torque, smoothness, divergence
 @njit(cache=True, nogil=True)
 def _advance(ad, dd, x, t0, h, nsub, u_hold, max_state):
     """The plant-only compiled advance of the batch core (no controller coupling)."""
-    z = np.zeros((ad.n, ad.N - ad.n))
-    return _loop.advance(ad, dd, x, t0, h, nsub, u_hold, z, z, False, max_state)
+    return _loop.advance_plant(ad, dd, x, t0, h, nsub, u_hold, max_state)
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -45,12 +44,12 @@ def _wrap(a):
 
 
 @njit(cache=True, nogil=True)
-def observe(ad, rd, x, t, a_prev, obs):
-    """Write the observation of state x at time t (layout in docs/gym.md) into ``obs``."""
+def observe(ad, rd, x, k, t, a_prev, obs):
+    """Write the observation of state x at sample k, time t = k Ts (layout in docs/gym.md) into ``obs``."""
     n = ad.n
     N = ad.N
     nd = N - n
-    yr, ydr, _ = ref_eval(rd, t)
+    yr, ydr, _ = ref_eval(rd, k, t)
     p = 0
     for i in range(n):
         obs[p + i] = np.sin(x[i])
@@ -83,10 +82,10 @@ def tip_positions(ad, x, tips):
 
 
 @njit(cache=True, nogil=True)
-def reward_components(ad, rd, x, t, a, a_prev, w, diverged, comps):
-    """The five weighted reward components of the state x at t after action a."""
+def reward_components(ad, rd, x, k, t, a, a_prev, w, diverged, comps):
+    """The five weighted reward components of the state x at sample k (t = k Ts) after a."""
     n = ad.n
-    yr, _, _ = ref_eval(rd, t)
+    yr, _, _ = ref_eval(rd, k, t)
     e2 = 0.0
     d2 = 0.0
     u2 = 0.0
@@ -131,9 +130,9 @@ def env_step(
     else:
         x[:] = x_ok
     t1 = (k + 1) * Ts
-    reward_components(ad, rd, x, t1, a, a_prev, w, st != 0, comps)
+    reward_components(ad, rd, x, k + 1, t1, a, a_prev, w, st != 0, comps)
     a_prev[:] = a
-    observe(ad, rd, x, t1, a_prev, obs)
+    observe(ad, rd, x, k + 1, t1, a_prev, obs)
     tip_positions(ad, x, tips)
     return st, comp
 

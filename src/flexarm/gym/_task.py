@@ -17,7 +17,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .. import _validation as v
-from ..control import SinusoidalReference
+from ..control import SinusoidalReference, TabulatedReference
 from ..control.reference import RefData
 from ..errors import ParameterError
 from ..model import ArmParams, FlexibleArm, deluca_siciliano_arm, paper_arm
@@ -349,10 +349,22 @@ class Task:
                 )
                 reference = SinusoidalReference.paper(self.n, amplitude=amp)
                 reference = SinusoidalReference(reference.amplitude, (f,) * self.n)
-            if not isinstance(reference, SinusoidalReference):
+            if isinstance(reference, TabulatedReference):
+                Ts = self.control_period
+                if abs(reference.sample_period - Ts) > 1e-12 * Ts:
+                    raise ParameterError(
+                        f"{_OWNER}: a TabulatedReference must be sampled at the control period "
+                        f"(s), got sample_period={reference.sample_period}, control_period={Ts}"
+                    )
+                if reference.n_samples < self.n_steps + 1:
+                    raise ParameterError(
+                        f"{_OWNER}: the TabulatedReference has {reference.n_samples} rows; the "
+                        f"episode needs episode_length / control_period + 1 = {self.n_steps + 1}"
+                    )
+            elif not isinstance(reference, SinusoidalReference):
                 raise TypeError(
-                    f"{_OWNER}: reference must be a SinusoidalReference or a dict "
-                    f"(amplitude, frequency), got {type(reference).__name__}"
+                    f"{_OWNER}: reference must be a SinusoidalReference, a TabulatedReference "
+                    f"or a dict (amplitude, frequency), got {type(reference).__name__}"
                 )
             if reference.n != self.n:
                 raise ParameterError(
@@ -455,7 +467,7 @@ class Task:
         else:
             x0 = np.zeros(2 * self.N)
             if self.task == "tracking":
-                x0[: self.n] = gk.ref_eval(rd, 0.0)[0]  # θ(0) = y_r(0), as flexarm.simulate
+                x0[: self.n] = gk.ref_eval(rd, 0, 0.0)[0]  # θ(0) = y_r(0), as flexarm.simulate
             if self.initial_noise > 0:
                 x0[: self.n] += rng.uniform(-self.initial_noise, self.initial_noise, self.n)
         return Episode(params, arm, self.dd, rd, x0, reference)

@@ -9,22 +9,18 @@ import numpy as np
 from gymnasium import spaces
 
 from ..errors import ParameterError
-from ..sim import _loop
+from ..status import Status
 from . import _kernels as gk
 from ._task import COMPONENTS, Task
-
-_REASONS = {
-    _loop.ST_MASS: "mass matrix not positive definite (deflection outside the model's range)",
-    _loop.ST_NONFINITE: "state became non-finite",
-    _loop.ST_LARGE: "state exceeded max_state",
-}
 
 
 def divergence_message(status: int, component: int, t: float, names) -> str:
     """The simulator's divergence reason, with the time and the state component."""
-    where = names[component] if 0 <= component < len(names) else "M(q)"
-    reason = _REASONS.get(status, f"status {status}")
-    return f"diverged in the control period ending at t={t:.6g} s in component {where}: {reason}"
+    st = Status(status)
+    where = names[component] if 0 <= component < len(names) else (st.component or "x")
+    return (
+        f"diverged in the control period ending at t={t:.6g} s in component {where}: {st.message}"
+    )
 
 
 class FlexibleArmEnv(gymnasium.Env):
@@ -130,7 +126,7 @@ class FlexibleArmEnv(gymnasium.Env):
         self._status = "ok"
         self._message = "ok"
         self._comps[:] = 0.0
-        gk.observe(ep.arm.data, ep.rd, self._x, 0.0, self._a_prev, self._obs)
+        gk.observe(ep.arm.data, ep.rd, self._x, 0, 0.0, self._a_prev, self._obs)
         gk.tip_positions(ep.arm.data, self._x, self._tips)
         if self.render_mode == "human":
             self.render()

@@ -91,7 +91,7 @@ class FlexibleArmVectorEnv(gymnasium.vector.VectorEnv):
         self._COMPS[i] = 0.0
         self._status[i] = "ok"
         self._message[i] = "ok"
-        gk.observe(ep.arm.data, ep.rd, self._X[i], 0.0, self._Aprev[i], self._OBS[i])
+        gk.observe(ep.arm.data, ep.rd, self._X[i], 0, 0.0, self._Aprev[i], self._OBS[i])
         gk.tip_positions(ep.arm.data, self._X[i], self._TIPS[i])
 
     def _infos(self) -> dict:
