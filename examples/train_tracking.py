@@ -79,6 +79,12 @@ def main(argv=None) -> int:
     ap.add_argument("--timesteps", type=int, default=100_000)
     ap.add_argument("--n-envs", type=int, default=8)
     ap.add_argument("--n-steps", type=int, default=256, help="PPO rollout length per env")
+    ap.add_argument(
+        "--log-std-init",
+        type=float,
+        default=-1.5,
+        help="initial log std of the Gaussian policy (SB3's default 0 explores with |a| ~ 1)",
+    )
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default="results/gym_train_tracking.json")
     args = ap.parse_args(argv)
@@ -101,6 +107,7 @@ def main(argv=None) -> int:
         batch_size=256,
         gamma=0.98,
         seed=args.seed,
+        policy_kwargs={"log_std_init": args.log_std_init},
         verbose=0,
     )
     t0 = time.perf_counter()

@@ -104,7 +104,7 @@ def test_regulation_target_drawn_from_the_env_generator():
     targets = []
     for s in (1, 1, 2):
         obs, _ = env.reset(seed=s)
-        targets.append(obs[18:20] * np.pi)  # wrapped reference
+        targets.append(obs[18:20] * np.pi)  # the reference
     np.testing.assert_array_equal(targets[0], targets[1])
     assert not np.array_equal(targets[0], targets[2])
     assert np.all(np.abs(np.array(targets)) <= 0.5)
@@ -219,7 +219,7 @@ def test_reward_components_add_up_and_match_their_definitions():
         assert list(c) == list(fg.COMPONENTS)
         assert isinstance(r, float) and sum(c.values()) == r
         yr = env.episode.reference(info["time"])[0]
-        e = (info["q"][:2] - yr + np.pi) % (2 * np.pi) - np.pi
+        e = info["q"][:2] - yr
         wtip = np.array([tip[:2] @ info["q"][2:4], tip[2:] @ info["q"][4:6]])
         ac = np.clip(a, -1, 1)
         np.testing.assert_allclose(c["tracking"], -2.0 * np.sum(e**2), rtol=1e-12, atol=1e-300)
@@ -344,3 +344,15 @@ def test_tabulated_reference_gives_the_same_episode_as_the_sinusoid():
         fg.FlexibleArmEnv(task="tracking", reference=tab, episode_length=0.3)
     with pytest.raises(ParameterError, match="sampled at the control period"):
         fg.FlexibleArmEnv(task="tracking", reference=tab, control_period=0.02, **FAST)
+
+
+def test_readme_gym_lines_run():
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[2] / "README.md").read_text(encoding="utf-8")
+    section = text.split("### As a Gymnasium environment", 1)[1]
+    code = section.split("```python\n", 1)[1].split("```", 1)[0]
+    assert len(code.strip().splitlines()) == 5
+    scope: dict = {}
+    exec(compile(code, "README.md", "exec"), scope)
+    assert scope["info"]["status"] == "ok" and scope["truncated"] and not scope["terminated"]

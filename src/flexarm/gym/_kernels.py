@@ -37,12 +37,6 @@ def _clip(v, b):
     return min(max(v, -b), b)
 
 
-@njit(cache=True, nogil=True, inline="always")
-def _wrap(a):
-    """Angle wrapped to [-pi, pi)."""
-    return a - 2.0 * np.pi * np.floor((a + np.pi) / (2.0 * np.pi))
-
-
 @njit(cache=True, nogil=True)
 def observe(ad, rd, x, k, t, a_prev, obs):
     """Write the observation of state x at sample k, time t = k Ts (layout in docs/gym.md) into ``obs``."""
@@ -65,9 +59,9 @@ def observe(ad, rd, x, k, t, a_prev, obs):
         obs[p + j] = _clip(x[N + n + j] / DELTA_RATE_SCALE, OBS_CLIP)
     p += nd
     for i in range(n):
-        obs[p + i] = _clip(_wrap(x[i] - yr[i]) / np.pi, 1.0)
+        obs[p + i] = _clip((x[i] - yr[i]) / np.pi, OBS_CLIP)
         obs[p + n + i] = _clip((x[N + i] - ydr[i]) / RATE_SCALE, OBS_CLIP)
-        obs[p + 2 * n + i] = _clip(_wrap(yr[i]) / np.pi, 1.0)
+        obs[p + 2 * n + i] = _clip(yr[i] / np.pi, OBS_CLIP)
         obs[p + 3 * n + i] = _clip(ydr[i] / RATE_SCALE, OBS_CLIP)
         obs[p + 4 * n + i] = a_prev[i]
 
@@ -91,7 +85,7 @@ def reward_components(ad, rd, x, k, t, a, a_prev, w, diverged, comps):
     u2 = 0.0
     s2 = 0.0
     for i in range(n):
-        e = _wrap(x[i] - yr[i])
+        e = x[i] - yr[i]  # not wrapped: a full turn of a joint is an error
         e2 += e * e
         o = ad.off[i]
         wt = 0.0

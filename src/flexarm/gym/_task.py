@@ -50,7 +50,7 @@ class RewardWeights:
     """Weights of the reward ``r = sum of the components`` (see docs/gym.md).
 
     tracking : 1/rad²
-        on ``-Σ e_i²``, e = θ − y_r wrapped to [−π, π).
+        on ``-Σ e_i²``, e = θ − y_r (rad, not wrapped: a full turn of a joint is an error).
     deflection : 1/m²
         on ``-Σ w_i²``, w_i the elastic tip deflection of link i (m).
     torque : dimensionless
@@ -413,9 +413,9 @@ class Task:
             np.full(n, c),  # joint rates
             np.full(nd, c),  # modal amplitudes
             np.full(nd, c),  # modal rates
-            np.ones(n),  # error
+            np.full(n, c),  # error
             np.full(n, c),  # error rate
-            np.ones(n),  # reference
+            np.full(n, c),  # reference
             np.full(n, c),  # reference rate
             np.ones(n),  # previous action
         ]
