@@ -15,7 +15,9 @@ Actions are drawn beforehand (uniform in [-1, 1]); episodes end by truncation an
 median of ``--repeats`` timed runs after a warm-up (numba compilation left out); the wall
 time (``time.perf_counter``) and the process CPU time (``time.process_time``, less
 sensitive to other load on a shared machine) are both reported.  Target: native >= 10x
-SyncVectorEnv.
+SyncVectorEnv.  The last line, the plant's RK4 sub-steps alone for the same number of arms
+in one compiled loop (no observation, reward or Python), is the floor of any implementation
+with the simulator's numerics: native / Sync cannot exceed (Sync's cost) / (that floor).
 """
 
 from __future__ import annotations
@@ -75,6 +77,37 @@ def vector(env_id, kw, steps, num_envs, mode, workers):
     return run
 
 
+def plant_only(env_id, kw, steps, num_envs):
+    """The floor: only the plant's RK4 sub-steps (``advance_plant``), 64 arms in one loop."""
+    from numba import njit
+
+    from flexarm.gym import FlexibleArmEnv
+    from flexarm.sim import _loop
+
+    @njit(nogil=True)
+    def loop(ad, dd, X, Ts, nsub, U, max_state):
+        for i in range(X.shape[0]):
+            xn, _st, _c, _s, _x = _loop.advance_plant(
+                ad, dd, X[i], 0.0, Ts / nsub, nsub, U[i], max_state
+            )
+            X[i] = xn
+
+    env = FlexibleArmEnv(task="tracking", **kw)
+    env.reset(seed=0)
+    t = env.task
+    X = np.tile(env.state, (num_envs, 1))
+    U = np.random.default_rng(0).uniform(-1, 1, (num_envs, t.n)) * t.torque_limit
+
+    def run(warm):
+        m = 3 if warm else steps
+        for _ in range(m):
+            X[:] = env.state
+            loop(env.arm.data, env.episode.dd, X, t.control_period, t.nsub, U, t.max_state)
+        return m * num_envs
+
+    return run
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description="env-steps/s: single, SyncVectorEnv, native vector")
     ap.add_argument("--num-envs", type=int, default=64)
@@ -102,6 +135,7 @@ def main(argv=None) -> int:
             vector(env_id, kw, args.steps, args.num_envs, "vector_entry_point", args.workers),
             args.repeats,
         )
+        rp, rp_cpu = _time(plant_only(env_id, kw, args.steps, args.num_envs), args.repeats)
         print(
             f"\ncontrol period {Ts * 1e3:g} ms ({round(Ts / 1e-3)} RK4 steps of 1 ms per env step)"
         )
@@ -110,6 +144,8 @@ def main(argv=None) -> int:
         print(f"  {'SyncVectorEnv x ' + str(args.num_envs):34s} {rv:19,.0f} {rv_cpu:12,.0f}")
         label = f"native vector env x {args.num_envs}, {args.workers} thread(s)"
         print(f"  {label:34s} {rn:19,.0f} {rn_cpu:12,.0f}")
+        label = f"plant alone ({args.num_envs} advance_plant calls)"
+        print(f"  {label:34s} {rp:19,.0f} {rp_cpu:12,.0f}")
         ratio = rn / rv
         print(
             f"  native / Sync: {ratio:.1f}x wall, {rn_cpu / rv_cpu:.1f}x CPU (target >= 10x: "

@@ -77,8 +77,8 @@ def rollout(env, policy):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--timesteps", type=int, default=100_000)
-    ap.add_argument("--n-envs", type=int, default=8)
-    ap.add_argument("--n-steps", type=int, default=256, help="PPO rollout length per env")
+    ap.add_argument("--n-envs", type=int, default=16)
+    ap.add_argument("--n-steps", type=int, default=128, help="PPO rollout length per env")
     ap.add_argument(
         "--log-std-init",
         type=float,
@@ -93,6 +93,7 @@ def main(argv=None) -> int:
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecNormalize
 
     import flexarm
     import flexarm.gym
@@ -100,6 +101,9 @@ def main(argv=None) -> int:
     torch.set_num_threads(1)
     env_id = "flexarm/FlexibleArmTracking-v0"
     venv = make_vec_env(env_id, n_envs=args.n_envs, seed=args.seed, env_kwargs=ENV_KW)
+    # returns span orders of magnitude (a spinning joint costs e² ~ 100 rad² a step):
+    # PPO learns on rewards scaled by the running std of the discounted return
+    venv = VecNormalize(venv, norm_obs=False, norm_reward=True, gamma=0.98)
     model = PPO(
         "MlpPolicy",
         venv,
