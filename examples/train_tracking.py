@@ -1,4 +1,4 @@
-"""Train a PPO policy (stable-baselines3) on flexarm's tracking task and compare it with the
+"""Train a policy (stable-baselines3 SAC or PPO) on flexarm's tracking task and compare it with the
 paper's controllers on the same episode.
 
 Optional dependencies, not installed by any flexarm extra::
@@ -31,6 +31,10 @@ ENV_KW = dict(
     torque_limit=7.0,
     control_period=0.01,
     episode_length=5.0,
+    # end the episode when a joint is 1 rad off (10x the reference amplitude): charged 10 per
+    # step left, so ending early never pays; without it the agent spends its first episodes
+    # learning from arms that spin under the disturbance
+    error_limit=1.0,
 )
 WINDOW = (2.0, 5.0)
 
@@ -38,6 +42,8 @@ WINDOW = (2.0, 5.0)
 def metrics(time_s, q, yr, u, arm) -> dict:
     """RMS joint error (rad), max tip deflection (m), max |u| (N m) over WINDOW."""
     w = (time_s >= WINDOW[0] - 1e-9) & (time_s <= WINDOW[1] + 1e-9)
+    if not w.any():  # an episode that ended before the window: all of it
+        w[:] = True
     n = arm.n
     e = q[w, :n] - yr[w]
     tips = []
@@ -70,12 +76,13 @@ def rollout(env, policy):
     yrs = np.array([ep.reference(t)[0] for t in ts])
     m = metrics(ts, np.array(qs), yrs, np.array(us), ep.arm)
     m["return"] = round(ret, 3)
-    m["status"] = info["status"]
+    m["status"] = info["status"] + (f" at t={info['time']:.2f} s" if term else "")
     return m
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--algo", choices=("ppo", "sac"), default="ppo")
     ap.add_argument("--timesteps", type=int, default=100_000)
     ap.add_argument("--n-envs", type=int, default=16)
     ap.add_argument("--n-steps", type=int, default=128, help="PPO rollout length per env")
@@ -91,7 +98,7 @@ def main(argv=None) -> int:
 
     import gymnasium as gym
     import torch
-    from stable_baselines3 import PPO
+    from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import VecNormalize
 
@@ -100,27 +107,39 @@ def main(argv=None) -> int:
 
     torch.set_num_threads(1)
     env_id = "flexarm/FlexibleArmTracking-v0"
-    venv = make_vec_env(env_id, n_envs=args.n_envs, seed=args.seed, env_kwargs=ENV_KW)
-    # returns span orders of magnitude (a spinning joint costs e² ~ 100 rad² a step):
-    # PPO learns on rewards scaled by the running std of the discounted return
-    venv = VecNormalize(venv, norm_obs=False, norm_reward=True, gamma=0.98)
-    model = PPO(
-        "MlpPolicy",
-        venv,
-        n_steps=args.n_steps,
-        batch_size=256,
-        gamma=0.98,
-        seed=args.seed,
-        policy_kwargs={"log_std_init": args.log_std_init},
-        verbose=0,
-    )
+    if args.algo == "ppo":
+        venv = make_vec_env(env_id, n_envs=args.n_envs, seed=args.seed, env_kwargs=ENV_KW)
+        # returns span orders of magnitude (a spinning joint costs e² ~ 100 rad² a step):
+        # PPO learns on rewards scaled by the running std of the discounted return
+        venv = VecNormalize(venv, norm_obs=False, norm_reward=True, gamma=0.98)
+        model = PPO(
+            "MlpPolicy",
+            venv,
+            n_steps=args.n_steps,
+            batch_size=256,
+            gamma=0.98,
+            seed=args.seed,
+            policy_kwargs={"log_std_init": args.log_std_init},
+            verbose=0,
+        )
+    else:
+        venv = make_vec_env(env_id, n_envs=1, seed=args.seed, env_kwargs=ENV_KW)
+        model = SAC(
+            "MlpPolicy",
+            venv,
+            gamma=0.98,
+            learning_starts=1000,
+            seed=args.seed,
+            policy_kwargs={"net_arch": [128, 128]},
+            verbose=0,
+        )
     t0 = time.perf_counter()
     model.learn(total_timesteps=args.timesteps)
     train_s = time.perf_counter() - t0
 
     env = gym.make(env_id, **ENV_KW)
     rows = {
-        f"PPO ({args.timesteps} steps, {train_s:.0f} s)": rollout(
+        f"{args.algo.upper()} ({args.timesteps} steps, {train_s:.0f} s)": rollout(
             env, lambda o: model.predict(o, deterministic=True)[0]
         ),
         "zero torque": rollout(env, lambda o: np.zeros(2, dtype=np.float32)),

@@ -205,7 +205,7 @@ def test_env_trajectory_is_flexarm_simulate_bitwise():
 
 
 def test_reward_components_add_up_and_match_their_definitions():
-    w = {"tracking": 2.0, "deflection": 50.0, "torque": 0.1, "smoothness": 0.3, "divergence": 7.0}
+    w = {"tracking": 2.0, "deflection": 50.0, "torque": 0.1, "smoothness": 0.3, "termination": 7.0}
     env = fg.FlexibleArmEnv(task="tracking", reward_weights=w, **FAST)
     env.reset(seed=0)
     arm = env.arm
@@ -226,7 +226,7 @@ def test_reward_components_add_up_and_match_their_definitions():
         np.testing.assert_allclose(c["deflection"], -50.0 * np.sum(wtip**2), rtol=1e-12)
         np.testing.assert_allclose(c["torque"], -0.1 * np.sum(ac**2), rtol=1e-14)
         np.testing.assert_allclose(c["smoothness"], -0.3 * np.sum((ac - a_prev) ** 2), rtol=1e-14)
-        assert c["divergence"] == 0.0
+        assert c["termination"] == 0.0
         a_prev = ac
         if term or trunc:
             break
@@ -245,7 +245,8 @@ def test_divergence_terminates_with_a_finite_observation():
     assert term and not trunc and k < 499
     assert info["status"] == "diverged"
     assert "max_state" in info["message"] and "t=" in info["message"]
-    assert info["reward_components"]["divergence"] == -100.0
+    # charged 10 per step left: 500 steps in the episode, k + 1 done, this one included
+    assert info["reward_components"]["termination"] == -10.0 * (500 - k)
     assert sum(info["reward_components"].values()) == r
     assert np.all(np.isfinite(info["q"])) and np.all(np.abs(info["q"]) <= 2.0)
     with pytest.raises(RuntimeError, match="reset"):
@@ -356,3 +357,21 @@ def test_readme_gym_lines_run():
     scope: dict = {}
     exec(compile(code, "README.md", "exec"), scope)
     assert scope["info"]["status"] == "ok" and scope["truncated"] and not scope["terminated"]
+
+
+def test_error_limit_terminates_with_its_status():
+    env = fg.FlexibleArmEnv(task="regulation", target=0.0, error_limit=0.1, **FAST)
+    env.reset(seed=0)
+    for k in range(20):  # noqa: B007
+        _obs, r, term, trunc, info = env.step(np.array([1.0, 0.0]))
+        if term or trunc:
+            break
+    assert term and not trunc
+    assert (
+        info["status"] == "error_limit" and "joint 1 exceeded error_limit = 0.1" in info["message"]
+    )
+    assert abs(info["q"][0]) > 0.1 >= abs(env.unwrapped.episode.reference(info["time"])[0][0])
+    assert info["reward_components"]["termination"] == -10.0 * (20 - k)
+    assert sum(info["reward_components"].values()) == r
+    with pytest.raises(ParameterError, match="error_limit must be positive"):
+        fg.FlexibleArmEnv(error_limit=0.0)

@@ -18,6 +18,7 @@ KW = dict(
     episode_length=0.1,
     torque_limit=8.0,
     max_state=4.0,
+    error_limit=1.5,
     initial_noise=0.1,
     randomize={"payload_mass": [0.05, 0.3], "flexural_rigidity": [8, 12]},
 )

@@ -23,7 +23,10 @@ DELTA_SCALE = 0.01  # m, modal amplitudes delta_ij
 DELTA_RATE_SCALE = 0.1  # m/s, modal rates
 OBS_CLIP = 10.0  # bound of the scaled (non-trigonometric) entries
 
-N_COMPONENTS = 5  # tracking, deflection, torque, smoothness, divergence
+N_COMPONENTS = 5  # tracking, deflection, torque, smoothness, termination
+
+#: status of an episode ended by ``error_limit`` (beyond the simulator's Status codes)
+ST_ERROR_LIMIT = 100
 
 
 @njit(cache=True, nogil=True)
@@ -76,8 +79,12 @@ def tip_positions(ad, x, tips):
 
 
 @njit(cache=True, nogil=True)
-def reward_components(ad, rd, x, k, t, a, a_prev, w, diverged, comps):
-    """The five weighted reward components of the state x at sample k (t = k Ts) after a."""
+def reward_components(ad, rd, x, k, t, a, a_prev, w, steps_left, comps):
+    """The five weighted reward components of the state x at sample k (t = k Ts) after a.
+
+    ``steps_left`` > 0 when the episode terminates here: the steps it had left, this one
+    included, each charged the termination weight.
+    """
     n = ad.n
     yr, _, _ = ref_eval(rd, k, t)
     e2 = 0.0
@@ -99,12 +106,28 @@ def reward_components(ad, rd, x, k, t, a, a_prev, w, diverged, comps):
     comps[1] = -w[1] * d2
     comps[2] = -w[2] * u2
     comps[3] = -w[3] * s2
-    comps[4] = -w[4] if diverged else 0.0
+    comps[4] = -w[4] * steps_left if steps_left > 0 else 0.0
 
 
 @njit(cache=True, nogil=True)
 def env_step(
-    ad, dd, rd, x, k, Ts, nsub, action, a_prev, torque_limit, max_state, w, obs, comps, tips
+    ad,
+    dd,
+    rd,
+    x,
+    k,
+    Ts,
+    nsub,
+    action,
+    a_prev,
+    torque_limit,
+    max_state,
+    error_limit,
+    n_steps,
+    w,
+    obs,
+    comps,
+    tips,
 ):
     """Step one environment from sample k to k + 1 in place; returns (status, component).
 
@@ -124,7 +147,14 @@ def env_step(
     else:
         x[:] = x_ok
     t1 = (k + 1) * Ts
-    reward_components(ad, rd, x, k + 1, t1, a, a_prev, w, st != 0, comps)
+    if st == 0 and error_limit > 0.0:
+        yr, _, _ = ref_eval(rd, k + 1, t1)
+        for i in range(n):
+            if abs(x[i] - yr[i]) > error_limit:
+                st = ST_ERROR_LIMIT
+                comp = i
+                break
+    reward_components(ad, rd, x, k + 1, t1, a, a_prev, w, n_steps - k if st != 0 else 0, comps)
     a_prev[:] = a
     observe(ad, rd, x, k + 1, t1, a_prev, obs)
     tip_positions(ad, x, tips)
@@ -144,6 +174,8 @@ def batch_step(
     Aprev,
     torque_limit,
     max_state,
+    error_limit,
+    n_steps,
     w,
     mask,
     lo,
@@ -169,6 +201,8 @@ def batch_step(
                 Aprev[i],
                 torque_limit,
                 max_state,
+                error_limit,
+                n_steps,
                 w,
                 OBS[i],
                 COMPS[i],

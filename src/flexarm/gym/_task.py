@@ -39,7 +39,7 @@ LINK_FIELDS = (
     "joint_damping",
 )
 PARAM_NAMES = ARM_FIELDS + LINK_FIELDS
-COMPONENTS = ("tracking", "deflection", "torque", "smoothness", "divergence")
+COMPONENTS = ("tracking", "deflection", "torque", "smoothness", "termination")
 OPTION_KEYS = ("params", "randomize", "initial_state", "target")
 
 _OWNER = "FlexibleArmEnv"
@@ -57,15 +57,17 @@ class RewardWeights:
         on ``-Σ a_i²``, a = u / torque_limit the clipped action.
     smoothness : dimensionless
         on ``-Σ (a_i − a_prev,i)²``, the change of action over one control period.
-    divergence : dimensionless
-        subtracted once, on the step where the plant diverges (terminated).
+    termination : dimensionless
+        charged per step the episode had left (this one included) on the step where it
+        terminates (divergence or ``error_limit``): ending early never pays when it exceeds
+        the per-step cost.
     """
 
     tracking: float = 1.0
     deflection: float = 100.0
     torque: float = 0.01
     smoothness: float = 0.01
-    divergence: float = 100.0
+    termination: float = 10.0
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -265,6 +267,7 @@ class Task:
         reward_weights=None,
         randomize=None,
         max_state: float = 1e6,
+        error_limit: float | None = None,
     ) -> None:
         self.task = v.choice(_OWNER, "task", task, TASKS)
         if isinstance(arm, str):
@@ -394,6 +397,9 @@ class Task:
         self.w = reward_weights.array()
         self.randomize = check_ranges(randomize, f"{_OWNER}(randomize=...)")
         self.max_state = v.positive(_OWNER, "max_state", max_state, "SI units of x")
+        self.error_limit = (
+            0.0 if error_limit is None else v.positive(_OWNER, "error_limit", error_limit, "rad")
+        )
         # the base arm must build (validates the structure once)
         ARM_CACHE.get(self.base_params)
         self.n_obs = 8 * self.n + 2 * (self.N - self.n)

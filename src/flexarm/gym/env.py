@@ -14,8 +14,13 @@ from . import _kernels as gk
 from ._task import COMPONENTS, Task
 
 
-def divergence_message(status: int, component: int, t: float, names) -> str:
+def divergence_message(status: int, component: int, t: float, names, error_limit=0.0) -> str:
     """The simulator's divergence reason, with the time and the state component."""
+    if status == gk.ST_ERROR_LIMIT:
+        return (
+            f"tracking error of joint {component + 1} exceeded error_limit = {error_limit:g} rad "
+            f"at t={t:.6g} s"
+        )
     st = Status(status)
     where = names[component] if 0 <= component < len(names) else (st.component or "x")
     return (
@@ -64,6 +69,9 @@ class FlexibleArmEnv(gymnasium.Env):
         Parameter ranges drawn at every reset (``options["randomize"]`` adds or overrides).
     max_state : float
         |x_i| above this ends the episode as diverged (``terminated``).
+    error_limit : float, optional
+        |θ_i − y_r,i| above this (rad) ends the episode (``terminated``, status
+        ``"error_limit"``); default off.
     render_mode : {None, "rgb_array", "human"}
     """
 
@@ -157,6 +165,8 @@ class FlexibleArmEnv(gymnasium.Env):
             self._a_prev,
             t.torque_limit,
             t.max_state,
+            t.error_limit,
+            t.n_steps,
             t.w,
             self._obs,
             self._comps,
@@ -166,8 +176,10 @@ class FlexibleArmEnv(gymnasium.Env):
         terminated = st != 0
         truncated = (not terminated) and self._k >= t.n_steps
         if terminated:
-            self._status = "diverged"
-            self._message = divergence_message(int(st), int(comp), self.time, _state_names(ep.arm))
+            self._status = "error_limit" if st == gk.ST_ERROR_LIMIT else "diverged"
+            self._message = divergence_message(
+                int(st), int(comp), self.time, _state_names(ep.arm), t.error_limit
+            )
         self._done = terminated or truncated
         c = self._comps
         reward = float(c[0]) + float(c[1]) + float(c[2]) + float(c[3]) + float(c[4])

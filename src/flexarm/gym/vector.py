@@ -183,6 +183,8 @@ class FlexibleArmVectorEnv(gymnasium.vector.VectorEnv):
             self._Aprev,
             t.torque_limit,
             t.max_state,
+            t.error_limit,
+            t.n_steps,
             t.w,
             stepping,
         )
@@ -205,12 +207,14 @@ class FlexibleArmVectorEnv(gymnasium.vector.VectorEnv):
         rewards[resetting] = 0.0
         for i in np.flatnonzero(terminated):
             ep = self.episodes[i]
-            self._status[i] = "diverged"
+            err = self._ST[i] == gk.ST_ERROR_LIMIT
+            self._status[i] = "error_limit" if err else "diverged"
             self._message[i] = divergence_message(
                 int(self._ST[i]),
                 int(self._COMP[i]),
                 float(self._K[i] * t.control_period),
                 _state_names(ep.arm),
+                t.error_limit,
             )
         self._autoreset = terminated | truncated
         return self._OBS.astype(np.float32), rewards, terminated, truncated, self._infos()
