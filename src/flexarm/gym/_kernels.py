@@ -21,6 +21,8 @@ from ..sim import _loop
 RATE_SCALE = 10.0  # rad/s, joint and reference rates
 DELTA_SCALE = 0.01  # m, modal amplitudes delta_ij
 DELTA_RATE_SCALE = 0.1  # m/s, modal rates
+ERROR_SCALE = 0.1  # rad, tracking error (resolved up to OBS_CLIP * 0.1 = 1 rad)
+ERROR_RATE_SCALE = 1.0  # rad/s, rate of the tracking error
 OBS_CLIP = 10.0  # bound of the scaled (non-trigonometric) entries
 
 N_COMPONENTS = 5  # tracking, deflection, torque, smoothness, termination
@@ -62,8 +64,8 @@ def observe(ad, rd, x, k, t, a_prev, obs):
         obs[p + j] = _clip(x[N + n + j] / DELTA_RATE_SCALE, OBS_CLIP)
     p += nd
     for i in range(n):
-        obs[p + i] = _clip((x[i] - yr[i]) / np.pi, OBS_CLIP)
-        obs[p + n + i] = _clip((x[N + i] - ydr[i]) / RATE_SCALE, OBS_CLIP)
+        obs[p + i] = _clip((x[i] - yr[i]) / ERROR_SCALE, OBS_CLIP)
+        obs[p + n + i] = _clip((x[N + i] - ydr[i]) / ERROR_RATE_SCALE, OBS_CLIP)
         obs[p + 2 * n + i] = _clip(yr[i] / np.pi, OBS_CLIP)
         obs[p + 3 * n + i] = _clip(ydr[i] / RATE_SCALE, OBS_CLIP)
         obs[p + 4 * n + i] = a_prev[i]
