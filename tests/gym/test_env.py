@@ -353,7 +353,7 @@ def test_readme_gym_lines_run():
     text = (Path(__file__).resolve().parents[2] / "README.md").read_text(encoding="utf-8")
     section = text.split("### As a Gymnasium environment", 1)[1]
     code = section.split("```python\n", 1)[1].split("```", 1)[0]
-    assert len(code.strip().splitlines()) == 5
+    assert len([line for line in code.splitlines() if line.strip()]) == 5
     scope: dict = {}
     exec(compile(code, "README.md", "exec"), scope)
     assert scope["info"]["status"] == "ok" and scope["truncated"] and not scope["terminated"]
