@@ -221,7 +221,7 @@ def draw_params(rng: np.random.Generator, ranges: dict, n: int) -> dict:
 
 
 class _ArmCache:
-    """FlexibleArm objects by parameters (building one fits its mass matrix: ~20 ms)."""
+    """FlexibleArm objects by parameters (a randomised reset builds a new one)."""
 
     def __init__(self, size: int = 64) -> None:
         self.size = size
