@@ -29,6 +29,10 @@ def _compare(vo, so, path="info"):
         assert set(vo) == set(so), path
         for k in so:
             _compare(vo[k], so[k], f"{path}[{k!r}]")
+    elif isinstance(so, tuple):
+        assert len(vo) == len(so), path
+        for j, (x, y) in enumerate(zip(vo, so, strict=True)):
+            _compare(x, y, f"{path}[{j}]")
     else:
         so = np.asarray(so)
         vo = np.asarray(vo)
@@ -102,3 +106,22 @@ def test_vector_bad_input():
     env.reset(seed=0)
     with pytest.raises(ParameterError, match=r"shape \(2, 2\)"):
         env.step(np.zeros((3, 2)))
+
+
+def test_per_environment_parameters_survive_autoreset_and_match_single_envs():
+    B = 3
+    kw = dict(task="tracking", episode_length=0.05, torque_limit=3.0)
+    env_params = [{"payload_mass": m, "flexural_rigidity": [8.0, 12.0]} for m in (0.05, 0.1, 0.3)]
+    native = fg.FlexibleArmVectorEnv(B, env_params=env_params, **kw)
+    sync = SyncVectorEnv([lambda p=p: fg.FlexibleArmEnv(params=p, **kw) for p in env_params])
+    _compare(native.reset(seed=7), sync.reset(seed=7), "reset")
+    rng = np.random.default_rng(1)
+    for k in range(12):  # two autoresets per sub-environment
+        a = rng.uniform(-1, 1, (B, 2))
+        _compare(native.step(a), sync.step(a), f"step {k}")
+    assert [p.payload_mass for p in native.params] == [0.05, 0.1, 0.3]
+    assert [lk.flexural_rigidity for lk in native.params[2].links] == [8.0, 12.0]
+    with pytest.raises(ParameterError, match="env_params must be a list of num_envs=3"):
+        fg.FlexibleArmVectorEnv(B, env_params=env_params[:2], **kw)
+    with pytest.raises(ParameterError, match="unknown parameter 'payload'"):
+        fg.FlexibleArmVectorEnv(1, env_params=[{"payload": 1.0}], **kw)

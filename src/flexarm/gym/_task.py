@@ -268,6 +268,7 @@ class Task:
         randomize=None,
         max_state: float = 1e6,
         error_limit: float | None = None,
+        params: dict | None = None,
     ) -> None:
         self.task = v.choice(_OWNER, "task", task, TASKS)
         if isinstance(arm, str):
@@ -291,6 +292,8 @@ class Task:
                 f"{_OWNER}: arm must be an ArmParams or a preset name ({', '.join(PRESETS)}), "
                 f"got {type(arm).__name__}"
             )
+        if params:
+            base = apply_params(base, params, f"{_OWNER}(params=...)")
         self.base_params = base
         self.n = base.n_links
         self.N = self.n + sum(base.n_modes)

@@ -65,6 +65,8 @@ class FlexibleArmEnv(gymnasium.Env):
         Half-width (rad) of a uniform perturbation of θ(0) drawn at each reset (default 0).
     reward_weights : RewardWeights or dict
         Weights of the reward components.
+    params : dict name -> value
+        Exact parameters of the arm for every episode (the format of ``options["params"]``).
     randomize : dict name -> [low, high]
         Parameter ranges drawn at every reset (``options["randomize"]`` adds or overrides).
     max_state : float

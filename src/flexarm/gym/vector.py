@@ -31,13 +31,19 @@ class FlexibleArmVectorEnv(gymnasium.vector.VectorEnv):
     episode's first observation).  Results are bitwise those of the same environments
     in a :class:`gymnasium.vector.SyncVectorEnv`.
 
+    ``env_params``: a list of ``num_envs`` dicts, the ``params`` of each sub-environment
+    (sub-environment i is then ``FlexibleArmEnv(params=env_params[i], **kwargs)``, for every
+    one of its episodes, autoresets included).
+
     ``workers`` > 1 splits the sub-environments over that many threads (the compiled
     step releases the GIL); results do not depend on it.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"autoreset_mode": AutoresetMode.NEXT_STEP}
 
-    def __init__(self, num_envs: int = 1, *, workers: int = 1, render_mode=None, **kwargs):
+    def __init__(
+        self, num_envs: int = 1, *, workers: int = 1, env_params=None, render_mode=None, **kwargs
+    ):
         self.num_envs = v.integer("FlexibleArmVectorEnv", "num_envs", num_envs, 1)
         self.workers = v.integer("FlexibleArmVectorEnv", "workers", workers, 1)
         if render_mode is not None:
@@ -47,6 +53,16 @@ class FlexibleArmVectorEnv(gymnasium.vector.VectorEnv):
         self.render_mode = None
         self.task = t = Task(**kwargs)
         B, n, N = self.num_envs, t.n, t.N
+        if env_params is None:
+            self._tasks = [t] * B
+        else:
+            env_params = list(env_params)
+            if len(env_params) != B or "params" in kwargs:
+                raise ParameterError(
+                    f"FlexibleArmVectorEnv: env_params must be a list of num_envs={B} dicts "
+                    f"(and replaces params), got {len(env_params)}"
+                )
+            self._tasks = [Task(**kwargs, params=p) for p in env_params]
         self.single_action_space = spaces.Box(-1.0, 1.0, (n,), dtype=np.float32)
         high = t.obs_high
         self.single_observation_space = spaces.Box(-high, high, dtype=np.float32)
@@ -80,7 +96,7 @@ class FlexibleArmVectorEnv(gymnasium.vector.VectorEnv):
         return [None if e is None else e.params for e in self.episodes]
 
     def _reset_one(self, i: int, options) -> None:
-        ep = self.task.new_episode(self._rngs[i], options)
+        ep = self._tasks[i].new_episode(self._rngs[i], options)
         self.episodes[i] = ep
         self._ads[i] = ep.arm.data
         self._dds[i] = ep.dd
