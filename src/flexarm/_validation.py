@@ -27,11 +27,14 @@ def real(owner: str, name: str, value, unit: str = "") -> float:
         raise TypeError(
             f"{_where(owner, name)}: expected a real number ({unit}), got str {value!r}"
         )
+    if value is None:
+        raise TypeError(f"{_where(owner, name)}: expected a real number ({unit}), got None")
     if not isinstance(value, numbers.Real):
         if isinstance(value, np.ndarray) and value.shape == () and value.dtype.kind in "fiu":
             return float(value)
         raise TypeError(
-            f"{_where(owner, name)}: expected a real number ({unit}), got {type(value).__name__}"
+            f"{_where(owner, name)}: expected a real number ({unit}), got "
+            f"{type(value).__name__} {value!r}"[:200]
         )
     return float(value)
 
@@ -93,15 +96,42 @@ def _reject_bools(owner: str, name: str, value, unit: str) -> None:
             _reject_bools(owner, name, item, unit)
 
 
-def vector(owner: str, name: str, value, length: int, unit: str = "") -> np.ndarray:
-    """Return a finite float vector of the given length (a copy)."""
-    if isinstance(value, str):
-        raise TypeError(f"{_where(owner, name)}: expected an array of numbers ({unit}), got str")
+def float_array(owner: str, name: str, value, unit: str = "", what: str = "an array of numbers"):
+    """``value`` as a float array (a copy); None, strings, booleans, complex numbers and
+    ragged nesting are refused with a TypeError that names the parameter."""
+    where = _where(owner, name)
+    if value is None:
+        raise TypeError(f"{where}: expected {what} ({unit}), got None")
+    if isinstance(value, str | bytes):
+        raise TypeError(f"{where}: expected {what} ({unit}), got str {value!r}")
     _reject_bools(owner, name, value, unit)
     try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise TypeError(f"{_where(owner, name)}: expected an array of numbers ({unit})") from exc
+        arr = np.asarray(value)
+    except (TypeError, ValueError):
+        raise TypeError(f"{where}: expected {what} ({unit}), got a ragged sequence") from None
+    kind = arr.dtype.kind
+    if kind == "c":
+        raise TypeError(f"{where}: expected real numbers ({unit}), got complex {value!r}")
+    if kind in "USV":
+        raise TypeError(f"{where}: expected {what} ({unit}), got strings {value!r}")
+    if kind in "fiu":
+        return arr.astype(float)  # a copy
+    for item in arr.ravel():  # object arrays: name the first offender
+        if item is None or isinstance(item, str | bytes | complex) or not _is_real(item):
+            got = "None" if item is None else f"{type(item).__name__} {item!r}"
+            raise TypeError(f"{where}: expected {what} ({unit}), got an entry {got}")
+    return arr.astype(float)
+
+
+def _is_real(x) -> bool:
+    return isinstance(x, numbers.Real) or (
+        isinstance(x, np.ndarray) and x.shape == () and x.dtype.kind in "fiu"
+    )
+
+
+def vector(owner: str, name: str, value, length: int, unit: str = "") -> np.ndarray:
+    """Return a finite float vector of the given length (a copy)."""
+    arr = float_array(owner, name, value, unit)
     if arr.ndim == 0 and length == 1:
         arr = arr.reshape(1)
     if arr.shape != (length,):
@@ -114,13 +144,7 @@ def vector(owner: str, name: str, value, length: int, unit: str = "") -> np.ndar
 
 
 def matrix(owner: str, name: str, value, shape: tuple[int, int], unit: str = "") -> np.ndarray:
-    if isinstance(value, str):
-        raise TypeError(f"{_where(owner, name)}: expected a matrix of numbers ({unit}), got str")
-    _reject_bools(owner, name, value, unit)
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise TypeError(f"{_where(owner, name)}: expected a matrix of numbers ({unit})") from exc
+    arr = float_array(owner, name, value, unit, "a matrix of numbers")
     if arr.shape != shape:
         raise DimensionError(
             f"{_where(owner, name)} must have shape {shape}, got shape {arr.shape}"
@@ -136,8 +160,7 @@ def gain_matrix(owner: str, name: str, value, n: int, unit: str = "") -> np.ndar
         raise TypeError(
             f"{_where(owner, name)}: expected a number, vector or matrix, got {value!r}"
         )
-    _reject_bools(owner, name, value, unit)
-    arr = np.array(value, dtype=float)
+    arr = float_array(owner, name, value, unit, "a number, vector or matrix")
     if arr.ndim == 0:
         arr = arr * np.eye(n)
     elif arr.ndim == 1:

@@ -153,10 +153,9 @@ def test_rotating_gravity_is_shifting_base_angle(n, m, inertia, rng):
 
     U_g(θ_1 + ψ) is the potential of the arm at θ_1 with gravity rotated by −ψ.  The
     first-order truncation is in δ, not θ_1, so it keeps this exactly.  G(q) likewise, and
-    θ_1 → θ_1 + π is g → −g.
+    θ_1 → θ_1 + π is g → −g, i.e. (U_g and G being linear in g) a sign change.
     """
     arm = general_arm(n, m, inertia, gravity=GRAVITY)
-    arm_neg = general_arm(n, m, inertia, gravity=-GRAVITY)
     scale_u = _u_scale(arm)
     for _ in range(50):
         q, _ = random_state(arm, rng)
@@ -168,12 +167,12 @@ def test_rotating_gravity_is_shifting_base_angle(n, m, inertia, rng):
         assert (
             abs(u_psi - (np.cos(psi) * u0 + np.sin(psi) * u_90)) <= tol.GRAVITY_HARMONIC * scale_u
         )
-        assert abs(u_180 - _gravity_potential(arm_neg, q)) <= tol.GRAVITY_HARMONIC * scale_u
+        assert abs(u_180 + u0) <= tol.GRAVITY_HARMONIC * scale_u
         g0, g_psi, g_90, g_180 = (arm.gravity_forces(x) for x in (q, *shifted))
         scale_g = np.abs(g0).max() + np.abs(g_90).max()
         resid = g_psi - (np.cos(psi) * g0 + np.sin(psi) * g_90)
         assert np.abs(resid).max() <= tol.GRAVITY_HARMONIC * scale_g
-        assert np.abs(g_180 - arm_neg.gravity_forces(q)).max() <= tol.GRAVITY_HARMONIC * scale_g
+        assert np.abs(g_180 + g0).max() <= tol.GRAVITY_HARMONIC * scale_g
 
 
 @pytest.mark.parametrize("inertia", INERTIA)

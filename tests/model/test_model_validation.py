@@ -148,9 +148,11 @@ def test_row07_damping(bad):
 # row 8
 @pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
 def test_row08_gravity(bad):
-    with pytest.raises(ValueError, match=r"ArmParams\.gravity must be finite \(m/s²\), got"):
+    with pytest.raises(
+        ValueError, match=r"ArmParams\.gravity must be >= 0 and finite \(m/s²\) .*, got"
+    ):
         ArmParams((link(),), gravity=bad)
-    with pytest.raises(ValueError, match=r"gravity must be finite \(m/s²\)"):
+    with pytest.raises(ValueError, match=r"gravity must be >= 0 and finite \(m/s²\)"):
         flexarm.paper_arm(gravity=bad)
 
 

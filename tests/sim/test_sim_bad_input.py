@@ -108,7 +108,7 @@ def test_t_final_not_a_multiple_of_Ts(arm, ctrl):
         simulate(arm, ctrl, t_final=0.0105)
 
 
-@pytest.mark.parametrize("T, kind", [(True, "bool"), ("1.0", "str"), (None, "NoneType")])
+@pytest.mark.parametrize("T, kind", [(True, "bool"), ("1.0", "str"), (None, "None")])
 def test_t_final_type(arm, ctrl, T, kind):
     with pytest.raises(
         TypeError, match=rf"simulate.t_final: expected a real number \(s\), got {kind}"

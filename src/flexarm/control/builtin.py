@@ -27,7 +27,7 @@ from ..errors import ParameterError
 from ..model import FlexibleArm
 from . import _law
 from .base import Controller
-from .internal import InternalGains
+from .internal import InternalGains, check_sampling
 from .rbf import RBFNetwork
 
 INPUT_GAINS = ("io", "rigid")
@@ -113,17 +113,40 @@ class BuiltinController(Controller):
         self.input_gain = v.choice(who, "input_gain", input_gain, INPUT_GAINS)
         self.u_in = v.choice(who, "u_in", u_in, UIN_MODES)
         self.adaptation = v.choice(who, "adaptation", adaptation, ADAPTATIONS)
-        if torque_limit != np.inf:
+        torque_limit = v.real(who, "torque_limit", torque_limit, "N·m")
+        if torque_limit != np.inf:  # inf (the default) means no saturation
             torque_limit = v.positive(who, "torque_limit", torque_limit, "N·m")
         self.torque_limit = float(torque_limit)
+        if internal is not None and not isinstance(internal, InternalGains):
+            raise TypeError(
+                f"{who}: internal must be an InternalGains or None, got {type(internal).__name__}"
+            )
         self.internal = InternalGains.zero(arm) if internal is None else internal
         self.internal.check(arm)
         if self.compensation == "nn":
             self.nn = nn if nn is not None else NNParams(network=RBFNetwork(n=n))
+            if not isinstance(self.nn, NNParams):
+                raise TypeError(f"{who}: nn must be an NNParams, got {type(self.nn).__name__}")
             if self.nn.network.n != n:
                 raise ParameterError(
                     f"{who}: the RBF network is for {self.nn.network.n} links, the arm has {n}"
                 )
+            if self.adaptation == "euler":
+                # forward Euler: x̂2 ← (1 − β Ts) x̂2 + ..., ω̂ ← (1 − γ ξ Ts) ω̂ + ...
+                bt = self.nn.beta * self.sample_period
+                if bt >= 2.0:
+                    raise ParameterError(
+                        f"{who}: NNParams.beta*Ts = {bt:.3g} >= 2 (beta = {self.nn.beta:g} 1/s, "
+                        f"Ts = {self.sample_period:g} s): the forward-Euler update of x̂2 is "
+                        "unstable; lower beta or Ts, or use adaptation='exact'"
+                    )
+                gxt = self.nn.gamma * self.nn.xi * self.sample_period
+                if gxt >= 2.0:
+                    raise ParameterError(
+                        f"{who}: NNParams.gamma*xi*Ts = {gxt:.3g} >= 2: the forward-Euler "
+                        "weight update is unstable; lower gamma*xi or Ts, or use "
+                        "adaptation='exact'"
+                    )
         else:
             self.nn = None
         if self.compensation == "observer":
@@ -151,6 +174,7 @@ class BuiltinController(Controller):
                 "model": "ideal",
             }[self.compensation]
         )
+        check_sampling(arm, self.sample_period, who)
         self.data = self._build()
 
     def _build(self) -> _law.CtrlData:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,8 +25,10 @@ class InternalGains:
     source: str = "given"
 
     def __post_init__(self) -> None:
-        kd = np.asarray(self.k_delta, dtype=float)
-        kdd = np.asarray(self.k_delta_dot, dtype=float)
+        kd = v.float_array("InternalGains", "k_delta", self.k_delta, "N·m per m", "a matrix")
+        kdd = v.float_array(
+            "InternalGains", "k_delta_dot", self.k_delta_dot, "N·m·s per m", "a matrix"
+        )
         if kd.ndim != 2 or kd.shape != kdd.shape:
             raise v.DimensionError(
                 f"InternalGains: k_delta {kd.shape} and k_delta_dot {kdd.shape} must be equal 2-D shapes"
@@ -52,6 +55,35 @@ class InternalGains:
     def printed(cls) -> InternalGains:
         """The paper's §6 gains (2 links, 2 modes per link)."""
         return cls(np.array(PRINTED_K_DELTA), np.array(PRINTED_K_DELTA_DOT), "printed (paper §6)")
+
+
+#: A sampled controller needs a sampling frequency of at least this multiple of the
+#: fastest flexible mode it feeds back on (Nyquist: 2).
+SAMPLING_MARGIN = 2.0
+
+
+def check_sampling(arm: FlexibleArm, sample_period: float, who: str) -> None:
+    """Warn when 1/Ts is below twice the fastest free flexible mode of ``arm``.
+
+    The built-in laws feed back θ, θ̇ and (through y = θ + Cδ and u_in) the modal
+    coordinates, and every free-joint flexible mode moves the joints, so every retained
+    mode is in the loop.  Below the Nyquist rate the sampled loop cannot see the mode (it
+    aliases onto a slower one) and cannot damp it.
+    """
+    if arm.N == arm.n:
+        return
+    f = arm.natural_frequencies(joints="free")
+    f_max = float(f.max())
+    fs = 1.0 / sample_period
+    if fs < SAMPLING_MARGIN * f_max:
+        warnings.warn(
+            f"{who}: sampling frequency {fs:.4g} Hz (Ts = {sample_period:g} s) is below "
+            f"{SAMPLING_MARGIN:g}x the fastest flexible mode in the loop ({f_max:.4g} Hz, "
+            f"free joints; Nyquist frequency {fs / 2:.4g} Hz): the sampled controller cannot "
+            f"resolve it; use Ts <= {1.0 / (SAMPLING_MARGIN * f_max):.3g} s or fewer modes",
+            UserWarning,
+            stacklevel=4,
+        )
 
 
 def internal_model(arm: FlexibleArm, theta=None):
@@ -98,8 +130,6 @@ def place_internal_poles(
     poles = np.asarray(poles, dtype=complex)
     if poles.shape != (2 * nd,):
         raise v.DimensionError(f"place_internal_poles: need {2 * nd} poles, got {poles.shape}")
-    import warnings
-
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         res = place_poles(A, B, poles)

@@ -73,7 +73,7 @@ class RBFNetwork:
                 )
             c = grid_centers(din)
         else:
-            c = np.asarray(self.centers, dtype=float)
+            c = v.float_array("RBFNetwork", "centers", self.centers, "scaled units", "an array")
             if c.ndim != 2 or c.shape[0] < 1:
                 raise DimensionError(
                     f"RBFNetwork.centers must be an array (P, {din}) with P >= 1, got {c.shape}"

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -50,17 +51,23 @@ class SinusoidalReference:
     offset: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
-        amp = np.atleast_1d(np.asarray(self.amplitude, dtype=float))
+        who = "SinusoidalReference"
+        amp = np.atleast_1d(v.float_array(who, "amplitude", self.amplitude, "rad"))
+        if amp.ndim != 1 or amp.size < 1:
+            raise v.DimensionError(
+                f"{who}.amplitude must be a number or a vector (rad), got shape {amp.shape}"
+            )
         n = amp.size
         set_ = object.__setattr__
+        units = {"frequency": "Hz", "phase": "rad", "offset": "rad"}
 
         def per(name, val, default):
             if val is None:
                 return tuple([default] * n)
-            arr = np.atleast_1d(np.asarray(val, dtype=float))
+            arr = np.atleast_1d(v.float_array(who, name, val, units[name]))
             if arr.size == 1:
                 arr = np.full(n, float(arr[0]))
-            return tuple(v.vector("SinusoidalReference", name, arr, n, "").tolist())
+            return tuple(v.vector(who, name, arr, n, units[name]).tolist())
 
         set_(
             self,
@@ -73,6 +80,15 @@ class SinusoidalReference:
         set_(self, "frequency", freq)
         set_(self, "phase", per("phase", self.phase, 0.0))
         set_(self, "offset", per("offset", self.offset, 0.0))
+        for name in ("amplitude", "offset"):
+            big = max(abs(x) for x in getattr(self, name))
+            if big > 2.0 * np.pi:
+                warnings.warn(
+                    f"{who}.{name}: angles are in radians; got {big:g} (did you pass degrees? "
+                    f"{big:g} deg = {np.deg2rad(big):.4g} rad)",
+                    UserWarning,
+                    stacklevel=3,
+                )
 
     @classmethod
     def paper(cls, n: int = 2, amplitude: float = 1.0) -> SinusoidalReference:

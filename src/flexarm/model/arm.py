@@ -13,6 +13,7 @@ K = diag(0, K2) and G the optional gravity forces.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -26,6 +27,11 @@ from .modes import LinkModes, arm_modes
 from .params import ArmParams
 
 INERTIA_OPTIONS = ("first_order", "full")
+
+#: cond M(0) above this draws a warning at construction: a link that is (nearly) massless
+#: for its stiffness gives a mode far above anything a sampled controller or a fixed-step
+#: integrator can follow (the paper's arm: cond M = 2.3e3; 3 modes per link: 1.4e4).
+COND_WARN = 1e8
 JOINT_OPTIONS = ("locked", "free")
 
 
@@ -114,6 +120,33 @@ class FlexibleArm:
                 "FlexibleArm: the mass matrix is singular at rest; every link needs mass and "
                 "the first joint needs inertia beyond it"
             ) from None
+        self._check_conditioning(M0)
+
+    def _check_conditioning(self, M0: np.ndarray) -> None:
+        """Warn about a nearly singular M at rest, naming the light link and its mode."""
+        lam, vec = np.linalg.eigh(M0)
+        cond = float(lam[-1] / lam[0])
+        if not cond > COND_WARN:
+            return
+        w = vec[:, 0]  # the direction of (almost) no inertia: where it lies names the culprit
+        share = [float(np.sum(w[: self.n] ** 2))] + [
+            float(np.sum(w[self.delta_slice(i)] ** 2)) for i in range(self.n)
+        ]
+        k = int(np.argmax(share))
+        where = "the joints (hub inertias)" if k == 0 else f"link {k}"
+        if k > 0:
+            lk = self.params.links[k - 1]
+            where += f" (mass {lk.mass:.3g} kg, EI {lk.EI:.3g} N·m², {lk.n_modes} modes)"
+        K = np.diag(self.data.K)
+        w2 = scipy.linalg.eigh(K, M0, eigvals_only=True)
+        f_max = float(np.sqrt(max(w2.max(), 0.0)) / (2 * np.pi))
+        warnings.warn(
+            f"FlexibleArm: mass matrix nearly singular at rest (condition number {cond:.3g} "
+            f"> {COND_WARN:g}): {where} is nearly massless for its stiffness; fastest free "
+            f"mode {f_max:.4g} Hz. Sampled control and fixed-step integration cannot follow it",
+            UserWarning,
+            stacklevel=3,
+        )
 
     # ------------------------------------------------------------------ layout
     @property

@@ -10,10 +10,18 @@ are computed from these objects, never stored beside them.  Use
 from __future__ import annotations
 
 import dataclasses
+import numbers
+import warnings
 from dataclasses import dataclass, field
+
+import numpy as np
 
 from .. import _validation as v
 from ..errors import ParameterError
+
+#: Gravitational accelerations above this (m/s²) draw a warning: about 10 g, far beyond any
+#: planet's surface but Jupiter's (24.8 m/s²); usually a unit slip (cm/s² for m/s²).
+GRAVITY_WARN = 100.0
 
 #: Largest number of assumed modes per link.  The scaled shape evaluation stays exact
 #: well beyond (checked to 10 modes), but mode 6 of a link is already at
@@ -135,8 +143,9 @@ class ArmParams:
     payload_inertia : float
         J_p (kg m^2), rotating with the tip frame of the last link (slope included).
     gravity : float
-        Gravitational acceleration g (m/s^2) along -y of the base frame; 0 (default) is
-        the paper's horizontal arm.
+        Gravitational acceleration g >= 0 (m/s^2) along -y of the base frame; 0 (default)
+        is the paper's horizontal arm.  Negative values are refused (rotate the base angle
+        instead); values above ``GRAVITY_WARN`` (100 m/s²) draw a warning.
     """
 
     links: tuple[LinkParams, ...]
@@ -169,7 +178,22 @@ class ArmParams:
             "payload_inertia",
             v.nonnegative("ArmParams", "payload_inertia", self.payload_inertia, "kg·m²"),
         )
-        object.__setattr__(self, "gravity", v.finite("ArmParams", "gravity", self.gravity, "m/s²"))
+        g = v.nonnegative(
+            "ArmParams",
+            "gravity",
+            self.gravity,
+            "m/s²",
+            "g is the magnitude of gravity along -y of the base frame; rotate the base "
+            "angle to point it elsewhere",
+        )
+        if g > GRAVITY_WARN:
+            warnings.warn(
+                f"ArmParams.gravity = {g:g} m/s² is {g / 9.80665:.3g} g; the static deflection "
+                "under it is far outside the small-deflection model (is the unit m/s²?)",
+                UserWarning,
+                stacklevel=3,
+            )
+        object.__setattr__(self, "gravity", g)
 
     @classmethod
     def uniform(
@@ -196,9 +220,24 @@ class ArmParams:
         n = v.integer("ArmParams", "n_links", n_links, 1)
 
         def per_link(name, value):
-            if value is None or isinstance(value, int | float):
-                return [value] * n
-            value = list(value)
+            if (
+                value is None
+                or isinstance(value, numbers.Number)
+                or (isinstance(value, np.ndarray) and value.ndim == 0)
+            ):
+                return [value] * n  # scalars (and bad scalars) are checked by LinkParams
+            if isinstance(value, str | bytes):
+                raise TypeError(
+                    f"ArmParams.{name}: expected a number or a list of {n} numbers "
+                    f"(one per link), got str {value!r}"
+                )
+            try:
+                value = list(value)
+            except TypeError:
+                raise TypeError(
+                    f"ArmParams.{name}: expected a number or a list of {n} numbers "
+                    f"(one per link), got {type(value).__name__}"
+                ) from None
             if len(value) != n:
                 raise ParameterError(
                     f"ArmParams.{name}: expected {n} entries (one per link), got {len(value)}"
