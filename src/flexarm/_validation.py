@@ -202,9 +202,11 @@ def nearest(word: str, valid: Iterable[str]) -> str | None:
     return m[0] if m else None
 
 
-def unknown_key_message(key: str, valid: Iterable[str], where: str = "") -> str:
+def unknown_key_message(
+    key: str, valid: Iterable[str], where: str = "", near: str | None = None
+) -> str:
     valid = sorted(valid)
-    near = nearest(key, valid)
+    near = near or nearest(key, valid)
     hint = f"; did you mean {near!r}?" if near else ""
     loc = f" in {where}" if where else ""
     return f"unknown key {key!r}{loc}{hint} (valid: {', '.join(valid)})"

@@ -245,9 +245,7 @@ def test_bad_toml_files(tmp_path, text, msg):
 
 
 def test_missing_toml_file(tmp_path):
-    with pytest.raises(
-        ParameterError, match=r"unknown scenario .*or give the path of a \.toml file"
-    ):
+    with pytest.raises(ParameterError, match=r"scenario file .*nope\.toml does not exist"):
         load_scenario(tmp_path / "nope.toml")
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import copy
 import math
+import re
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -33,6 +34,10 @@ SCHEMA: dict[str, Any] = {
     "literal": False,  # true: everything as printed in the paper
     "departures": [],  # list of strings: how this scenario departs from the paper, and why
     "seed": 0,  # no randomness in the built-in scenarios; recorded for reproducibility
+    # the outcome a run of this scenario is expected to have: "close" (every run ends
+    # with status ok; `flexarm run`/`reproduce` exit 1 otherwise) or "diverge" (the
+    # literal paper scenarios, which diverge by design: reported, not a failure)
+    "expect": "close",
     "arm": {
         "preset": "paper",  # paper | deluca_siciliano
         "n_modes": 2,  # modes per link (paper: k_delta is 2x4)
@@ -90,12 +95,34 @@ SCHEMA: dict[str, Any] = {
 }
 
 RUNS = {1: ("composite", "error"), 2: ("observer", "no_observer")}
+EXPECTS = ("close", "diverge")
+
+#: A scenario name becomes a folder under ``--out``: one path component of safe characters.
+NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}")
+
+
+def check_name(name, source: str = "") -> str:
+    """A scenario name: non-empty, letters, digits, '.', '_', '-', no separators, no '..'."""
+    where = f" ({source})" if source else ""
+    if not isinstance(name, str):
+        raise TypeError(f"scenario key name must be a string{where}, got {name!r}")
+    if not NAME_RE.fullmatch(name) or ".." in name:
+        raise ParameterError(
+            f"scenario name {name!r}{where} is not a safe folder name: it must be 1-100 "
+            "characters from letters, digits, '.', '_' and '-', start with a letter or "
+            "digit, and contain no path separator, '..' or absolute path (it names the "
+            "results folder under --out; set name = \"...\" in the scenario or --set name=...)"
+        )
+    return name
 
 
 def _merge(base: dict, new: dict, schema: dict, where: str) -> None:
     for key, val in new.items():
         if key not in schema:
-            raise ParameterError(unknown_key_message(key, schema, where or "scenario"))
+            # a table is compared with the tables, a value with the values
+            same = [k for k, d in schema.items() if isinstance(d, dict) == isinstance(val, dict)]
+            near = nearest(key, same) or nearest(key, schema)
+            raise ParameterError(unknown_key_message(key, schema, where or "scenario", near=near))
         if isinstance(schema[key], dict):
             if not isinstance(val, dict):
                 raise ParameterError(
@@ -159,7 +186,10 @@ def _coerce(value, default, path):
     if isinstance(default, bool):
         if not isinstance(value, bool):
             raise ParameterError(f"scenario key {path} must be true or false, got {value!r}")
-    elif isinstance(default, int | float) and not isinstance(default, bool):
+    elif isinstance(default, int) and not isinstance(default, bool):
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ParameterError(f"scenario key {path} must be an integer, got {value!r}")
+    elif isinstance(default, float):
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ParameterError(f"scenario key {path} must be a number, got {value!r}")
     elif isinstance(default, list) and not isinstance(value, list):
@@ -171,7 +201,36 @@ def _coerce(value, default, path):
             raise ParameterError(f"scenario key {path} must be a list, got {value!r}")
     elif isinstance(default, str) and not isinstance(value, str):
         raise ParameterError(f"scenario key {path} must be a string, got {value!r}")
+    if isinstance(default, list):
+        _check_entries(value, default, path)
     return value
+
+
+def _is_number(x) -> bool:
+    return isinstance(x, int | float) and not isinstance(x, bool)
+
+
+def _check_entries(value: list, default: list, path: str) -> None:
+    """Entries of a list key have the type of the default's entries (numbers when empty)."""
+    if path == "departures" or (default and all(isinstance(x, str) for x in default)):
+        bad = [x for x in value if not isinstance(x, str)]
+        if bad:
+            raise ParameterError(
+                f"scenario key {path} must be a list of strings, got entry {bad[0]!r} in {value!r}"
+            )
+        return
+    ints = bool(default) and all(isinstance(x, int) and not isinstance(x, bool) for x in default)
+    for x in value:
+        ok = (
+            (isinstance(x, int) and not isinstance(x, bool))
+            if ints
+            else (_is_number(x) or (isinstance(x, list) and all(_is_number(y) for y in x)))
+        )
+        if not ok:
+            kind = "integers" if ints else "numbers"
+            raise ParameterError(
+                f"scenario key {path} must be a list of {kind}, got entry {x!r} in {value!r}"
+            )
 
 
 def builtin_names() -> list[str]:
@@ -188,9 +247,22 @@ def load_scenario(name_or_path: str | Path, overrides: dict | None = None) -> di
             encoding="utf-8"
         )
         source = f"builtin:{name_or_path}"
-    elif path.suffix == ".toml" and path.is_file():
-        text = path.read_text(encoding="utf-8")
+    elif path.suffix == ".toml":
         source = str(path)
+        if not path.is_file():
+            what = "is a folder, not a file" if path.is_dir() else "does not exist"
+            raise ParameterError(f"scenario file {source} {what}")
+        try:
+            text = path.read_text(encoding="utf-8")
+        except UnicodeDecodeError as exc:
+            raise ParameterError(
+                f"scenario file {source} is not valid UTF-8 text (byte {exc.start}: "
+                f"{exc.reason}); TOML files must be UTF-8"
+            ) from None
+        except OSError as exc:
+            raise ParameterError(
+                f"scenario file {source} cannot be read: {exc.strerror or exc}"
+            ) from None
     else:
         near = nearest(str(name_or_path), builtin_names())
         hint = f"; did you mean {near!r}?" if near else ""
@@ -208,8 +280,13 @@ def load_scenario(name_or_path: str | Path, overrides: dict | None = None) -> di
         set_path(cfg, resolve_key(key), value)
     if not cfg["name"]:
         cfg["name"] = path.stem if source != f"builtin:{name_or_path}" else str(name_or_path)
+    check_name(cfg["name"], source)
     if cfg["case"] not in RUNS:
         raise ParameterError(f"scenario {cfg['name']}: case must be 1 or 2, got {cfg['case']!r}")
+    if cfg["expect"] not in EXPECTS:
+        raise ParameterError(
+            f"scenario {cfg['name']}: unknown expect {cfg['expect']!r}; valid: {', '.join(EXPECTS)}"
+        )
     cfg["source"] = source
     return cfg
 
