@@ -1,12 +1,18 @@
 """The ``flexarm`` command line: parses arguments and dispatches, nothing else.
 
-Exit codes: 0 success, 2 usage error (unknown command, scenario or key), 1 failure.
+Exit codes: 0 success; 2 usage error (unknown command, scenario or key, bad value, an
+existing non-empty output folder without ``--overwrite``); 1 failure (a run that should
+close diverged, an unwritable output, ...); 130 interrupted (SIGINT, Ctrl-C) and 143
+terminated (SIGTERM): an interrupted run leaves no output folder and no temporary files.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import signal
 import sys
+import threading
 from pathlib import Path
 
 from .errors import FlexarmError, SimulationError
@@ -35,6 +41,39 @@ class _UsageError(Exception):
     pass
 
 
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread so that the same clean-up as for Ctrl-C runs."""
+
+
+def _on_sigterm(signum, frame):
+    raise _Terminated()
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt():
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGTERM, _on_sigterm)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
+def _report_divergences(unexpected: list[str]) -> int:
+    if not unexpected:
+        return 0
+    print(
+        f"flexarm: failed: {len(unexpected)} run(s) diverged in a scenario expected to close "
+        '(set expect = "diverge" in the scenario if that is the expected outcome):',
+        file=sys.stderr,
+    )
+    for line in unexpected:
+        print(f"  {line}", file=sys.stderr)
+    return 1
+
+
 def _cmd_list(args) -> int:
     from .experiments.scenario import builtin_names, load_scenario
 
@@ -46,8 +85,10 @@ def _cmd_list(args) -> int:
 
 
 def _cmd_run(args) -> int:
-    from .workflows import run_one
+    from .workflows import run_one, unexpected_divergences
 
+    if args.gif and args.no_figures:
+        raise _UsageError("--gif draws a figure: it cannot be combined with --no-figures")
     out = Path(args.out)
     res = run_one(
         args.scenario,
@@ -56,20 +97,22 @@ def _cmd_run(args) -> int:
         figures=not args.no_figures,
         analysis=not args.no_analysis,
         gif=args.gif,
+        overwrite=args.overwrite,
     )
     print(res["section"])
     print(f"results written under {out / res['cfg']['name']}")
-    return 0
+    return _report_divergences(unexpected_divergences(res["cfg"], res["results"]))
 
 
 def _cmd_reproduce(args) -> int:
     from .workflows import reproduce
 
-    res = reproduce(Path(args.out), progress=not args.no_progress)
+    res = reproduce(Path(args.out), progress=not args.no_progress, overwrite=args.overwrite)
     print(f"report: {res['report']}  ({res['wall_s']:.1f} s)")
     for name, o in res["outcomes"].items():
-        print(f"  {name:18s} {o['summary']['verdict']}")
-    return 0
+        expected = "  (divergence expected)" if o["cfg"].get("expect") == "diverge" else ""
+        print(f"  {name:18s} {o['summary']['verdict']}{expected}")
+    return _report_divergences(res["unexpected"])
 
 
 def _cmd_analyze(args) -> int:
@@ -114,12 +157,22 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--no-figures", action="store_true")
     s.add_argument("--no-analysis", action="store_true")
     s.add_argument("--gif", action="store_true", help="also write an animation of the first run")
+    s.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace an existing non-empty OUT/NAME folder (default: refuse)",
+    )
     s.set_defaults(func=_cmd_run)
     s = sub.add_parser(
         "reproduce", help="run every built-in scenario; figures, metrics and report.md"
     )
     s.add_argument("--out", default="results", help="output folder (default ./results)")
     s.add_argument("--no-progress", action="store_true")
+    s.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace an existing non-empty OUT folder (default: refuse)",
+    )
     s.set_defaults(func=_cmd_reproduce)
     s = sub.add_parser(
         "analyze", help="linearised sampled-data analysis of a scenario", epilog=EPILOG
@@ -135,7 +188,14 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(args.func(args) or 0)
+        with _sigterm_as_interrupt():
+            return int(args.func(args) or 0)
+    except _Terminated:
+        print("flexarm: terminated (SIGTERM); the unfinished output was removed", file=sys.stderr)
+        return 143
+    except KeyboardInterrupt:
+        print("flexarm: interrupted; the unfinished output was removed", file=sys.stderr)
+        return 130
     except SimulationError as exc:  # a run that could not proceed: a failure, not a usage error
         print(f"flexarm: failed: {exc}", file=sys.stderr)
         return 1
@@ -143,9 +203,6 @@ def main(argv: list[str] | None = None) -> int:
         # bad scenario names, keys and values are usage errors
         print(f"flexarm: error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("flexarm: interrupted", file=sys.stderr)
-        return 1
     except Exception as exc:  # a failure: say what, without a traceback wall
         print(f"flexarm: failed: {type(exc).__name__}: {exc}", file=sys.stderr)
         return 1

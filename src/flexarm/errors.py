@@ -36,5 +36,14 @@ class UnstableClosedLoopError(ParameterError):
     """The linearised sampled-data closed loop of a design is unstable."""
 
 
+class ResultFileError(FlexarmError, ValueError):
+    """A result file is missing, damaged, or does not belong with its companion file
+    (the message gives the path and what is wrong)."""
+
+
+class OutputExistsError(FlexarmError, ValueError):
+    """An output folder exists and is not empty (pass ``overwrite=True``/``--overwrite``)."""
+
+
 class SingularInputGainError(SimulationError):
     """The input gain B of a built-in law is singular at the current state."""

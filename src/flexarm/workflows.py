@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from ._io import write_text
+from ._io import check_output_folder, fresh_folder, write_text
 from .experiments.analysis import analyze_setup, format_analysis
 from .experiments.metrics import run_metrics
 from .experiments.report import scenario_section
@@ -32,11 +32,30 @@ def run_one(
     analysis: bool = True,
     analysis_points: int = ANALYSIS_POINTS,
     gif: bool = False,
+    overwrite: bool = False,
 ) -> dict:
-    """Run a scenario; write results, metrics, scenario, analysis and figures under out/name."""
+    """Run a scenario; write results, metrics, scenario, analysis and figures under out/name.
+
+    The folder out/name is built beside it and renamed into place when complete; an
+    existing non-empty one is refused unless ``overwrite`` (then replaced as a whole).
+    """
     cfg = load_scenario(name, overrides)
+    target = check_output_folder(Path(out) / cfg["name"], overwrite)
     setup = build(cfg)
-    folder = out / cfg["name"]
+    with fresh_folder(target, overwrite) as folder:
+        res = _run_into(folder, cfg, setup, figures, analysis, analysis_points, gif)
+    res["folder"] = target
+    return res
+
+
+def unexpected_divergences(cfg: dict, results: dict) -> list[str]:
+    """``name/run: message`` of each run that diverged in a scenario expected to close."""
+    if cfg.get("expect", "close") != "close":
+        return []
+    return [f"{cfg['name']}/{run}: {r.message}" for run, r in results.items() if r.status != "ok"]
+
+
+def _run_into(folder, cfg, setup, figures, analysis, analysis_points, gif) -> dict:
     t0 = time.perf_counter()
     results = run_setup(setup)
     t_sim = time.perf_counter() - t0
@@ -83,6 +102,7 @@ def run_one(
                 "flexarm_version": __version__,
                 "simulation_wall_s": t_sim,
                 "verdict": summary["verdict"],
+                "expect": cfg.get("expect", "close"),
                 "runs": metrics,
             },
             indent=2,
@@ -152,10 +172,22 @@ def reproduce(
     names: list[str] | None = None,
     progress: bool = True,
     analysis_points: int = ANALYSIS_POINTS,
+    overwrite: bool = False,
 ) -> dict:
-    """Run every built-in scenario; write figures, metrics, report.md under ``out``."""
+    """Run every built-in scenario; write figures, metrics, report.md under ``out``.
+
+    ``out`` is built as a whole beside itself and renamed into place when complete; an
+    existing non-empty ``out`` is refused unless ``overwrite`` (then replaced).
+    """
+    target = check_output_folder(Path(out), overwrite)
+    with fresh_folder(target, overwrite) as tmp:
+        res = _reproduce_into(Path(tmp), names, progress, analysis_points)
+    res["report"] = target / "report.md"
+    return res
+
+
+def _reproduce_into(out: Path, names, progress, analysis_points) -> dict:
     names = names or builtin_names()
-    out = Path(out)
     outcomes = {}
     t0 = time.perf_counter()
     it = names
@@ -196,4 +228,5 @@ def reproduce(
             indent=2,
         ),
     )
-    return {"outcomes": outcomes, "wall_s": wall, "report": out / "report.md"}
+    unexpected = [u for o in outcomes.values() for u in unexpected_divergences(o["cfg"], o["results"])]
+    return {"outcomes": outcomes, "wall_s": wall, "unexpected": unexpected}

@@ -9,6 +9,8 @@ path writes NetCDF instead.
 
 from __future__ import annotations
 
+import hashlib
+import io
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -16,7 +18,22 @@ from typing import Any
 
 import numpy as np
 
-from .._io import atomic_path, write_text
+from .._io import atomic_path, write_bytes, write_text
+from ..errors import ResultFileError
+
+FORMAT = "flexarm-result-2"  # 2: the JSON describes the CSV (rows, columns, sha256)
+FORMATS = ("flexarm-result-1", FORMAT)
+_META_KEYS = (
+    "format",
+    "status",
+    "t_fail",
+    "message",
+    "fail_component",
+    "last_state",
+    "coordinate_names",
+    "diagnostic_shapes",
+    "metadata",
+)
 
 SIGNALS = ("q", "qdot", "y", "y_ref", "ydot_ref", "u", "u_ex", "u_in", "f_d")
 
@@ -115,7 +132,7 @@ class SimulationResult:
 
     def _meta(self) -> dict[str, Any]:
         return {
-            "format": "flexarm-result-1",
+            "format": FORMAT,
             "status": self.status,
             "t_fail": self.t_fail,
             "message": self.message,
@@ -136,11 +153,19 @@ class SimulationResult:
         if path.suffix != ".csv":
             path = path.with_suffix(".csv")
         names, table = self._columns()
-        with atomic_path(path) as tmp:
-            np.savetxt(tmp, table, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
-        write_text(
-            path.with_suffix(".json"), json.dumps(self._meta(), indent=2, default=_json_default)
-        )
+        buf = io.StringIO()
+        np.savetxt(buf, table, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
+        data = buf.getvalue().encode("utf-8")
+        meta = self._meta()
+        # what load() needs to recognise a damaged CSV or a JSON of another run
+        meta["data"] = {
+            "file": path.name,
+            "rows": int(table.shape[0]),
+            "columns": names,
+            "sha256": hashlib.sha256(data).hexdigest(),
+        }
+        write_bytes(path, data)
+        write_text(path.with_suffix(".json"), json.dumps(meta, indent=2, default=_json_default))
         return path
 
     def _save_netcdf(self, path: Path) -> Path:
@@ -163,15 +188,66 @@ class SimulationResult:
 
     @classmethod
     def load(cls, path: str | Path) -> SimulationResult:
-        """Read a result written by :meth:`save`."""
+        """Read a result written by :meth:`save`.
+
+        Raises :class:`~flexarm.errors.ResultFileError` (naming the file) for a missing,
+        unreadable or damaged file, and for a CSV and JSON that do not belong together:
+        the JSON records the CSV's row count, columns and SHA-256.
+        """
         path = Path(path)
         if path.suffix == ".nc":
-            return cls._load_netcdf(path)
+            try:
+                return cls._load_netcdf(path)
+            except ResultFileError:
+                raise
+            except Exception as exc:
+                raise ResultFileError(
+                    f"SimulationResult.load: {path}: cannot read NetCDF result "
+                    f"({type(exc).__name__}: {exc})"
+                ) from None
         path = path.with_suffix(".csv")
-        meta = json.loads(path.with_suffix(".json").read_text(encoding="utf-8"))
-        with open(path, encoding="utf-8") as fh:
-            header = fh.readline().strip().split(",")
-        table = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+        jpath = path.with_suffix(".json")
+        meta = _read_meta(jpath)
+        raw = _read_bytes(path)
+
+        def bad(what: str) -> ResultFileError:
+            return ResultFileError(f"SimulationResult.load: {path}: {what}")
+
+        info = meta.get("data")
+        if meta["format"] == FORMAT:
+            if not isinstance(info, dict) or not {"rows", "columns", "sha256"} <= set(info):
+                raise ResultFileError(
+                    f"SimulationResult.load: {jpath}: key 'data' (rows, columns, sha256) "
+                    "missing or incomplete"
+                )
+            digest = hashlib.sha256(raw).hexdigest()
+            if digest != info["sha256"]:
+                raise bad(
+                    f"the data do not match {jpath.name} (SHA-256 {digest[:12]}... != recorded "
+                    f"{str(info['sha256'])[:12]}...): the CSV was changed, truncated or belongs "
+                    "to another run"
+                )
+        try:
+            text = raw.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise bad(f"not UTF-8 text (byte {exc.start})") from None
+        lines = text.split("\n", 1)
+        header = lines[0].strip().split(",")
+        body = lines[1] if len(lines) > 1 else ""
+        if len(set(header)) != len(header) or header[0] != "time":
+            raise bad(f"bad header (first column must be 'time', names unique): {lines[0][:80]!r}")
+        if isinstance(info, dict) and "columns" in info and header != list(info["columns"]):
+            raise bad(f"columns differ from those recorded in {jpath.name}")
+        try:
+            table = np.loadtxt(io.StringIO(body), delimiter=",", ndmin=2)
+        except ValueError as exc:
+            raise bad(f"malformed data ({exc})") from None
+        if table.size == 0:
+            table = np.zeros((0, len(header)))
+        if table.shape[1] != len(header):
+            raise bad(f"{table.shape[1]} data columns, header has {len(header)}")
+        if isinstance(info, dict) and "rows" in info and table.shape[0] != info["rows"]:
+            raise bad(f"{table.shape[0]} rows, {jpath.name} records {info['rows']}")
         cols = {name: table[:, i] for i, name in enumerate(header)}
 
         def group(prefix):
@@ -181,11 +257,20 @@ class SimulationResult:
             )
 
         kw = {sig: group(sig) for sig in SIGNALS}
+        N = len(meta["coordinate_names"]) or kw["q"].shape[1]
+        n = kw["y"].shape[1]
+        for sig in SIGNALS:
+            want = N if sig in ("q", "qdot") else n
+            if kw[sig].shape[1] != want or (sig != "f_d" and want == 0):
+                raise bad(f"{kw[sig].shape[1]} columns for {sig}, expected {want}")
         diags = {}
-        for k, shape in meta["diagnostic_shapes"].items():
-            arr = group(f"diag.{k}")
-            diags[k] = arr.reshape((table.shape[0], *shape))
-        return cls._from_meta(cols["time"], kw, diags, meta)
+        try:
+            for k, shape in meta["diagnostic_shapes"].items():
+                arr = group(f"diag.{k}")
+                diags[k] = arr.reshape((table.shape[0], *shape))
+            return cls._from_meta(cols["time"], kw, diags, meta)
+        except (ValueError, TypeError, AttributeError) as exc:
+            raise bad(f"inconsistent with {jpath.name}: {exc}") from None
 
     @classmethod
     def _load_netcdf(cls, path: Path) -> SimulationResult:
@@ -212,6 +297,49 @@ class SimulationResult:
             metadata=meta["metadata"],
             **kw,
         )
+
+
+def _read_bytes(path: Path) -> bytes:
+    try:
+        return path.read_bytes()
+    except FileNotFoundError:
+        raise ResultFileError(f"SimulationResult.load: {path}: file not found") from None
+    except OSError as exc:
+        raise ResultFileError(
+            f"SimulationResult.load: {path}: cannot read ({exc.strerror or exc})"
+        ) from None
+
+
+def _read_meta(jpath: Path) -> dict:
+    raw = _read_bytes(jpath)
+    try:
+        meta = json.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise ResultFileError(
+            f"SimulationResult.load: {jpath}: not UTF-8 text (byte {exc.start})"
+        ) from None
+    except json.JSONDecodeError as exc:
+        raise ResultFileError(f"SimulationResult.load: {jpath}: invalid JSON ({exc})") from None
+    if not isinstance(meta, dict):
+        raise ResultFileError(f"SimulationResult.load: {jpath}: expected a JSON object")
+    missing = [k for k in _META_KEYS if k not in meta]
+    if missing:
+        raise ResultFileError(
+            f"SimulationResult.load: {jpath}: missing keys {', '.join(missing)}"
+        )
+    if meta["format"] not in FORMATS:
+        raise ResultFileError(
+            f"SimulationResult.load: {jpath}: unknown format {meta['format']!r} "
+            f"(this flexarm reads {', '.join(FORMATS)})"
+        )
+    if not isinstance(meta["diagnostic_shapes"], dict) or not isinstance(
+        meta["coordinate_names"], list
+    ):
+        raise ResultFileError(
+            f"SimulationResult.load: {jpath}: diagnostic_shapes must be an object and "
+            "coordinate_names a list"
+        )
+    return meta
 
 
 def _json_default(obj):
