@@ -61,6 +61,18 @@ def _sigterm_as_interrupt():
         signal.signal(signal.SIGTERM, old)
 
 
+def _interrupt_in(exc: BaseException) -> KeyboardInterrupt | None:
+    """The KeyboardInterrupt (or SIGTERM) behind ``exc``: a signal that arrives while a
+    compiled kernel runs surfaces as a SystemError whose context is the interrupt."""
+    seen = 0
+    while exc is not None and seen < 20:
+        if isinstance(exc, KeyboardInterrupt):
+            return exc
+        exc = exc.__cause__ or exc.__context__
+        seen += 1
+    return None
+
+
 def _report_divergences(unexpected: list[str]) -> int:
     if not unexpected:
         return 0
@@ -190,22 +202,30 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with _sigterm_as_interrupt():
             return int(args.func(args) or 0)
-    except _Terminated:
-        print("flexarm: terminated (SIGTERM); the unfinished output was removed", file=sys.stderr)
-        return 143
-    except KeyboardInterrupt:
-        print("flexarm: interrupted; the unfinished output was removed", file=sys.stderr)
+    except BaseException as exc:
+        stop = _interrupt_in(exc)
+        if stop is None:
+            return _failure(exc)
+        if isinstance(stop, _Terminated):
+            print("flexarm: terminated (SIGTERM); unfinished output removed", file=sys.stderr)
+            return 143
+        print("flexarm: interrupted (SIGINT); unfinished output removed", file=sys.stderr)
         return 130
-    except SimulationError as exc:  # a run that could not proceed: a failure, not a usage error
+
+
+def _failure(exc: BaseException) -> int:
+    if not isinstance(exc, Exception):  # SystemExit (argparse, --help) and the like
+        raise exc
+    if isinstance(exc, SimulationError):  # a run that could not proceed: a failure
         print(f"flexarm: failed: {exc}", file=sys.stderr)
         return 1
-    except (_UsageError, FlexarmError, ValueError, TypeError) as exc:
+    if isinstance(exc, _UsageError | FlexarmError | ValueError | TypeError):
         # bad scenario names, keys and values are usage errors
         print(f"flexarm: error: {exc}", file=sys.stderr)
         return 2
-    except Exception as exc:  # a failure: say what, without a traceback wall
-        print(f"flexarm: failed: {type(exc).__name__}: {exc}", file=sys.stderr)
-        return 1
+    # a failure: say what, without a traceback wall
+    print(f"flexarm: failed: {type(exc).__name__}: {exc}", file=sys.stderr)
+    return 1
 
 
 if __name__ == "__main__":  # pragma: no cover
