@@ -9,6 +9,7 @@ nearest valid key.
 from __future__ import annotations
 
 import copy
+import difflib
 import math
 import re
 from importlib import resources
@@ -121,7 +122,7 @@ def _merge(base: dict, new: dict, schema: dict, where: str) -> None:
         if key not in schema:
             # a table is compared with the tables, a value with the values
             same = [k for k, d in schema.items() if isinstance(d, dict) == isinstance(val, dict)]
-            near = nearest(key, same) or nearest(key, schema)
+            near = _nearest_of_kind(key, same) or nearest(key, schema)
             raise ParameterError(unknown_key_message(key, schema, where or "scenario", near=near))
         if isinstance(schema[key], dict):
             if not isinstance(val, dict):
@@ -131,6 +132,17 @@ def _merge(base: dict, new: dict, schema: dict, where: str) -> None:
             _merge(base[key], val, schema[key], f"{where}.{key}" if where else key)
         else:
             base[key] = _coerce(val, schema[key], f"{where}.{key}" if where else key)
+
+
+def _nearest_of_kind(key: str, candidates: list[str]) -> str | None:
+    """The closest of ``candidates`` (all tables, or all values): a shared prefix of at
+    least 3 characters first (``simulation`` -> ``sim``), then the closest spelling."""
+    low = key.lower()
+    pref = [c for c in candidates if len(c) >= 3 and (low.startswith(c) or c.startswith(low))]
+    if pref:
+        return max(pref, key=len)
+    m = difflib.get_close_matches(key, candidates, n=1, cutoff=0.4)
+    return m[0] if m else None
 
 
 def leaf_paths(schema: dict = SCHEMA, prefix: str = "") -> list[str]:
