@@ -228,5 +228,7 @@ def _reproduce_into(out: Path, names, progress, analysis_points) -> dict:
             indent=2,
         ),
     )
-    unexpected = [u for o in outcomes.values() for u in unexpected_divergences(o["cfg"], o["results"])]
+    unexpected = [
+        u for o in outcomes.values() for u in unexpected_divergences(o["cfg"], o["results"])
+    ]
     return {"outcomes": outcomes, "wall_s": wall, "unexpected": unexpected}

@@ -112,7 +112,7 @@ def check_name(name, source: str = "") -> str:
             f"scenario name {name!r}{where} is not a safe folder name: it must be 1-100 "
             "characters from letters, digits, '.', '_' and '-', start with a letter or "
             "digit, and contain no path separator, '..' or absolute path (it names the "
-            "results folder under --out; set name = \"...\" in the scenario or --set name=...)"
+            'results folder under --out; set name = "..." in the scenario or --set name=...)'
         )
     return name
 

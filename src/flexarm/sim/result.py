@@ -324,9 +324,7 @@ def _read_meta(jpath: Path) -> dict:
         raise ResultFileError(f"SimulationResult.load: {jpath}: expected a JSON object")
     missing = [k for k in _META_KEYS if k not in meta]
     if missing:
-        raise ResultFileError(
-            f"SimulationResult.load: {jpath}: missing keys {', '.join(missing)}"
-        )
+        raise ResultFileError(f"SimulationResult.load: {jpath}: missing keys {', '.join(missing)}")
     if meta["format"] not in FORMATS:
         raise ResultFileError(
             f"SimulationResult.load: {jpath}: unknown format {meta['format']!r} "
