@@ -47,3 +47,7 @@ class OutputExistsError(FlexarmError, ValueError):
 
 class SingularInputGainError(SimulationError):
     """The input gain B of a built-in law is singular at the current state."""
+
+
+class SlowPathWarning(UserWarning):
+    """A controller that could run in the compiled loop runs from Python (the reason is given)."""
