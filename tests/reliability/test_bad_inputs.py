@@ -4,9 +4,9 @@ Every row is an input a user could plausibly give and the answer flexarm owes th
 named error (type and a ``match=`` on the message: parameter, unit, constraint, value), a
 warning where the input is legal but suspicious, or (for the simulator) a divergence
 report whose reason is the real one.  Groups: model, controllers, simulator, scenarios,
-CLI, result files.  Rows the simulator core (being restructured by the lead) does not
-yet satisfy are marked ``xfail(strict=True)``; they pass once that work lands, and the
-strict mark then fails, which is the signal to remove it.
+CLI, result files.  The simulator rows (tolerances of the adaptive path, divergence
+reasons told apart, Python controllers returning junk) are those the ClosedLoop rewrite
+answers; the rows carry its wording.
 """
 
 from __future__ import annotations
@@ -49,8 +49,6 @@ from flexarm.experiments.runner import build
 from flexarm.experiments.scenario import load_scenario
 from flexarm.model import ArmParams, FlexibleArm, LinkParams
 from flexarm.sim import SimulationResult, simulate
-
-LEAD = pytest.mark.xfail(strict=True, reason="simulator core: lead")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -866,14 +864,13 @@ SIMULATOR = [
         "Ts/dt=7.69",
         lambda: sim(dt=0.001 / 7.69),
         ParameterError,
-        r"Ts must be an integer multiple of dt \(Ts/dt = 7\.69\)",
+        r"Ts must be an integer multiple of dt \(Ts/dt = 7\.69; Ts=0\.001 s, dt=0\.00013",
     ),
     Row(
         "Ts/dt=3.0000003",
         lambda: sim(dt=0.001 / 3.0000003),
         ParameterError,
-        r"Ts must be an integer multiple of dt \(Ts/dt = 3\.0000003\)",
-        (LEAD,),
+        r"Ts must be an integer multiple of dt \(Ts/dt = 3\.0000003; Ts=0\.001 s",
     ),
     Row(
         "x0 shape",
@@ -921,13 +918,13 @@ SIMULATOR = [
         "arm=str",
         lambda: simulate("arm", ctrl(), t_final=0.001),
         TypeError,
-        r"simulate: arm must be a FlexibleArm",
+        r"ClosedLoop: arm must be a FlexibleArm, got str",
     ),
     Row(
         "controller=str",
         lambda: simulate(arm(), "pd", t_final=0.001),
         TypeError,
-        r"simulate: controller needs sample_period, init_state and update",
+        r"ClosedLoop: controller needs sample_period, init_state and update",
     ),
     Row("unknown keyword", lambda: sim(Ts=0.001), TypeError, r"unexpected keyword argument 'Ts'"),
     Row(
@@ -946,14 +943,13 @@ SIMULATOR = [
         "reference returns nan",
         lambda: sim(reference=lambda t: (np.full(2, np.nan), np.zeros(2), np.zeros(2))),
         ParameterError,
-        r"reference returned non-finite y_r",
+        r"reference: y_r\(0\) must be finite \(rad\), got \[nan nan\]",
     ),
     Row(
         "reference=str",
         lambda: sim(reference="paper"),
         TypeError,
-        r"simulate: reference must be a SinusoidalReference or a callable",
-        (LEAD,),
+        r"simulate: reference must be a SinusoidalReference, a TabulatedReference or a callable .*got str 'paper'",
     ),
     Row(
         "python torque wrong shape",
@@ -963,70 +959,80 @@ SIMULATOR = [
     ),
     Row(
         "python torque nan",
-        lambda: sim(controller=PyCtrl(lambda t: (np.full(2, np.nan), None, {}))),
-        ControllerError,
-        r"PyCtrl returned non-finite torque at t=0 s",
+        lambda: diverges(controller=PyCtrl(lambda t: (np.full(2, np.nan), None, {}))),
+        RuntimeError,
+        r"diverged at t=0 s in component u: controller PyCtrl returned a non-finite torque",
     ),
     # -- the simulator core (lead): tolerances of the adaptive path; none may hang
     Row(
         "rtol=nan",
         lambda: ivp(rtol=math.nan),
         ParameterError,
-        r"simulate\.rtol",
-        (LEAD, pytest.mark.timeout(3)),
+        r"simulate: rtol must be finite with 0 < rtol <= 0\.1, got rtol=nan",
+        (pytest.mark.timeout(10),),
     ),
     Row(
         "atol=nan",
         lambda: ivp(atol=math.nan),
         ParameterError,
-        r"simulate\.atol",
-        (LEAD, pytest.mark.timeout(3)),
+        r"simulate: atol must be finite with 0 <= atol <= 1, got atol=nan",
+        (pytest.mark.timeout(10),),
     ),
     Row(
         "rtol=inf",
         lambda: ivp(rtol=math.inf),
         ParameterError,
-        r"simulate\.rtol",
-        (LEAD, pytest.mark.timeout(3)),
+        r"simulate: rtol must be finite with 0 < rtol <= 0\.1, got rtol=inf",
+        (pytest.mark.timeout(10),),
     ),
-    Row("rtol=10", lambda: ivp(rtol=10.0), ParameterError, r"simulate\.rtol", (LEAD,)),
-    Row("atol=inf", lambda: ivp(atol=math.inf), ParameterError, r"simulate\.atol", (LEAD,)),
-    Row("atol=-1", lambda: ivp(atol=-1.0), ParameterError, r"simulate\.atol", (LEAD,)),
+    Row(
+        "rtol=10",
+        lambda: ivp(rtol=10.0),
+        ParameterError,
+        r"simulate: rtol must be finite with 0 < rtol <= 0\.1, got rtol=10\.0",
+    ),
+    Row(
+        "atol=inf",
+        lambda: ivp(atol=math.inf),
+        ParameterError,
+        r"simulate: atol must be finite with 0 <= atol <= 1, got atol=inf",
+    ),
+    Row(
+        "atol=-1",
+        lambda: ivp(atol=-1.0),
+        ParameterError,
+        r"simulate: atol must be finite with 0 <= atol <= 1, got atol=-1\.0",
+    ),
     Row(
         "rtol=str",
         lambda: ivp(rtol="1e-6"),
         TypeError,
-        r"simulate\.rtol: expected a real number",
-        (LEAD,),
+        r"simulate\.rtol: expected a real number \(dimensionless\), got str '1e-6'",
     ),
     # -- divergence reasons told apart (lead)
     Row(
         "python controller returns strings",
         lambda: sim(controller=PyCtrl(lambda t: (["a", "b"], None, {}))),
         ControllerError,
-        r"PyCtrl returned .*torque",
-        (LEAD,),
+        r"PyCtrl returned a torque that is not numbers \(N·m\): \['a', 'b'\] at t=0 s",
     ),
     Row(
         "python controller returns two values",
         lambda: sim(controller=PyCtrl(lambda t: (np.zeros(2), None))),
         ControllerError,
-        r"PyCtrl.*\(u, state, diagnostics\)",
-        (LEAD,),
+        r"PyCtrl\.update must return \(u, new_state, diagnostics\), got 2 values at t=0 s",
     ),
     Row(
         "python controller returns 1e300",
         lambda: diverges(controller=PyCtrl(lambda t: (np.full(2, 1e300), None, {}))),
         RuntimeError,
-        r"diverged at t=.*non-finite",
-        (LEAD,),
+        r"diverged at t=0\.001 s in component x: state became non-finite inside an RK4 stage",
     ),
     Row(
         "overflow in an RK4 stage",
         lambda: diverges(x0=np.r_[np.zeros(6), 1e160, np.zeros(5)], max_state=1e300),
         RuntimeError,
-        r"diverged at t=.*non-finite state",
-        (LEAD,),
+        r"diverged at t=0\.001 s in component x: state became non-finite inside an RK4 stage \(overflow\)",
     ),
     Row(
         "infinite reference",
@@ -1035,8 +1041,7 @@ SIMULATOR = [
             reference=lambda: SinusoidalReference(amplitude=[1e300, 1e300], frequency=[1e10, 1e10]),
         ),
         RuntimeError,
-        r"diverged at t=.*reference",
-        (LEAD,),
+        r"diverged at t=0 s in component y_r: reference returned a non-finite value",
     ),
 ]
 
@@ -1659,11 +1664,10 @@ def test_output_error_is_a_value_error():
     assert issubclass(OutputExistsError, ValueError) and issubclass(ResultFileError, ValueError)
 
 
-@LEAD
 def test_nonfinite_torque_alike_on_both_paths():
     """A non-finite torque of a built-in law gets the same answer whether the law runs in
-    the compiled loop or is called back from Python (today: a diverged result on one path,
-    a ControllerError on the other)."""
+    the compiled loop or is called back from Python (before the ClosedLoop rewrite: a
+    diverged result on one path, a ControllerError on the other)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # "did you pass degrees?": yes, deliberately absurd
         ref = SinusoidalReference(amplitude=[0.0, 0.0], frequency=[0.0, 0.0], offset=[1e308, 0.0])

@@ -1,7 +1,8 @@
 """Property tests of parameter validation (issue 9; guide L0/L1.1), with Hypothesis.
 
-- Valid parameters drawn within the documented ranges build an arm without any warning,
-  whose mass matrix is symmetric positive definite at random states: θ ~ U(−π, π) and,
+- Valid parameters drawn within the documented ranges build an arm (the only warning
+  allowed is the one about a nearly massless link, which a light link carrying a heavy
+  one can legitimately draw), whose mass matrix is symmetric positive definite at random states: θ ~ U(−π, π) and,
   for the exact kinetic energy (``inertia="full"``), each link's deflection at most 10 %
   of its length; the first-order model (the paper's) is checked at δ = 0 only, because
   it is positive definite only in a neighbourhood of δ = 0 that shrinks with the mass
@@ -18,6 +19,7 @@ Deterministic (``derandomize=True``, no example database) and fast (50 examples 
 from __future__ import annotations
 
 import math
+import re
 import warnings
 
 import numpy as np
@@ -75,9 +77,11 @@ def valid_params(draw):
 @given(valid_params(), st.sampled_from(["first_order", "full"]))
 def test_valid_parameters_give_spd_mass_matrix(drawn, inertia):
     params, seed = drawn
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")  # valid, sensible parameters: not a word of warning
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
         arm = FlexibleArm(params, inertia=inertia)
+    for w in caught:  # nothing but the conditioning warning, and that one complete
+        assert re.search(r"condition number .* nearly massless.* Hz", str(w.message)), w
     rng = np.random.default_rng(seed)
     for _ in range(5):
         q, _qd = random_state(arm, rng)

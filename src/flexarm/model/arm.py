@@ -28,10 +28,14 @@ from .params import ArmParams
 
 INERTIA_OPTIONS = ("first_order", "full")
 
-#: cond M(0) above this draws a warning at construction: a link that is (nearly) massless
-#: for its stiffness gives a mode far above anything a sampled controller or a fixed-step
-#: integrator can follow (the paper's arm: cond M = 2.3e3; 3 modes per link: 1.4e4).
+#: A (nearly) massless link for its stiffness shows as both an ill-conditioned M at rest and
+#: a free mode far above anything a sampled controller or a fixed-step integrator can
+#: follow; construction warns when cond M(0) > COND_WARN and the fastest free mode is above
+#: FREQ_WARN (the paper's arm: cond 2.3e3, 42 Hz; 3 modes per link: 1.4e4, 149 Hz; a link
+#: of 1e-9 kg: cond 1.6e9, 0.69 MHz).  An ill-conditioned M alone is physical (a light
+#: link carrying a heavy one) and is not warned about.
 COND_WARN = 1e8
+FREQ_WARN = 1e4  # Hz
 JOINT_OPTIONS = ("locked", "free")
 
 
@@ -126,7 +130,12 @@ class FlexibleArm:
         """Warn about a nearly singular M at rest, naming the light link and its mode."""
         lam, vec = np.linalg.eigh(M0)
         cond = float(lam[-1] / lam[0])
-        if not cond > COND_WARN:
+        if not cond > COND_WARN or self.N == self.n:
+            return
+        K = np.diag(self.data.K)
+        w2 = scipy.linalg.eigh(K, M0, eigvals_only=True)
+        f_max = float(np.sqrt(max(w2.max(), 0.0)) / (2 * np.pi))
+        if not f_max > FREQ_WARN:
             return
         w = vec[:, 0]  # the direction of (almost) no inertia: where it lies names the culprit
         share = [float(np.sum(w[: self.n] ** 2))] + [
@@ -137,13 +146,11 @@ class FlexibleArm:
         if k > 0:
             lk = self.params.links[k - 1]
             where += f" (mass {lk.mass:.3g} kg, EI {lk.EI:.3g} N·m², {lk.n_modes} modes)"
-        K = np.diag(self.data.K)
-        w2 = scipy.linalg.eigh(K, M0, eigvals_only=True)
-        f_max = float(np.sqrt(max(w2.max(), 0.0)) / (2 * np.pi))
         warnings.warn(
             f"FlexibleArm: mass matrix nearly singular at rest (condition number {cond:.3g} "
             f"> {COND_WARN:g}): {where} is nearly massless for its stiffness; fastest free "
-            f"mode {f_max:.4g} Hz. Sampled control and fixed-step integration cannot follow it",
+            f"mode {f_max:.4g} Hz (> {FREQ_WARN:g} Hz). Sampled control and fixed-step "
+            "integration cannot follow it",
             UserWarning,
             stacklevel=3,
         )
