@@ -72,7 +72,7 @@ def _run_into(folder, cfg, setup, figures, analysis, analysis_points, gif) -> di
     if figures:
         from .plotting import case_figures, save_figures
 
-        figs = case_figures(results, cfg["case"], title=cfg["name"])
+        figs = case_figures(results, cfg["case"], title=cfg["name"])  # lqr is plotted too
         fig_names = list(figs)
         save_figures(figs, folder / "figures")
         if gif:

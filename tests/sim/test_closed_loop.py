@@ -331,3 +331,52 @@ def test_the_documented_law_example_runs_compiled(rigid2, tmp_path, monkeypatch)
     slow = flexarm.simulate(rigid2, ctrl, t_final=0.2, x0=np.zeros(2 * rigid2.N), compiled=False)
     np.testing.assert_array_equal(res.q, slow.q)
     np.testing.assert_array_equal(res.u_ex, res.u)
+    # a user's law must not leave its type in flexarm's on-disk cache: a fresh process that
+    # cannot import the user's module still loads the cached loop
+    import subprocess
+    import sys
+
+    code = (
+        "import numpy as np, flexarm; from flexarm.control import JointPD; "
+        "arm = flexarm.FlexibleArm(flexarm.paper_arm(n_modes=0)); "
+        "r = flexarm.simulate(arm, JointPD(arm, sample_period=0.01, kp=5.0, kd=1.0), t_final=0.05); "
+        "print(r.status)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip() == "ok"
+
+
+def test_lqr_in_a_scenario_and_its_analysis():
+    from flexarm.experiments.analysis import analyze_setup
+
+    out = flexarm.run_scenario("feasible-case2", {"controller.law": "lqr", "sim.t_final": 0.5})
+    assert list(out) == ["observer", "no_observer", "lqr"]
+    assert out["lqr"].status == "ok"
+    setup = build(load_scenario("feasible-case2", {"controller.law": "lqr"}))
+    la = analyze_setup(setup, np.array([0.0]))["loops"]["lqr"]
+    assert la.rho[0] < 1.0 and np.isnan(la.rho_ideal[0])
+    with pytest.raises(
+        ParameterError, match=r"controller\.law must be one of paper, lqr, got 'pid'"
+    ):
+        load_scenario("feasible-case2", {"controller.law": "pid"})
+
+
+@pytest.mark.parametrize("name", ["composite", "error"])
+def test_checkpoint_restore_into_a_fresh_loop_leaves_nothing_out(case1, name):
+    """docs/verification.md L4.19: stop at t1, restore the checkpoint (plant, RBF weights,
+    composite-learning memory) into a fresh loop, finish: bitwise the uninterrupted run."""
+    full = _loop(case1, name).run(0.3)
+    a = _loop(case1, name)
+    a.step(137)
+    cp = a.checkpoint()
+    a.step(5)  # moving the original on does not touch the checkpoint
+    b = _loop(case1, name).restore(cp)
+    assert b.k == 137 and b.time == pytest.approx(0.137)
+    b.step(300 - 137)
+    r = b.result()
+    for sig in ("q", "qdot", "u", "y_ref"):
+        assert np.array_equal(getattr(r, sig)[137:], getattr(full, sig)[137:]), sig
+    assert np.array_equal(r.diagnostics["omega_norm"][137:], full.diagnostics["omega_norm"][137:])
+    with pytest.raises(TypeError, match="expected a Checkpoint"):
+        b.restore((1, 2, 3))
