@@ -356,6 +356,8 @@ def parse_sweep(
     except ParameterError as exc:
         raise _err(where, str(exc)) from None
     all_runs = RUNS[cfg["case"]]
+    if cfg["controller"].get("law") == "lqr":  # the LQR baseline run of the scenario
+        all_runs = (*all_runs, "lqr")
     runs = data.get("runs", []) or list(all_runs)
     if not (isinstance(runs, list) and all(isinstance(r, str) for r in runs)):
         raise _err(where, f"runs must be a list of run names, got {runs!r}")
