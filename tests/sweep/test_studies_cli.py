@@ -107,7 +107,6 @@ def test_cli_sweep_with_set(tmp_path, capsys):
     assert spec.cfg["arm"]["hub_inertia"] == 0.2 and spec.cfg["sim"]["t_final"] == 0.3
 
 
-@pytest.mark.slow  # runs one scenario through reproduce (figures, analysis)
 def test_reproduce_studies_links_the_studies_report(tmp_path, monkeypatch):
     from flexarm import workflows
 
@@ -130,6 +129,8 @@ def test_reproduce_studies_links_the_studies_report(tmp_path, monkeypatch):
         studies=True,
         quick=True,
     )
-    assert calls["args"] == (tmp_path / "studies", True)
+    assert calls["args"][0].name == "studies" and calls["args"][1] is True
+    assert res["studies"]["report"] == tmp_path / "studies" / "report.md"
+    assert res["studies"]["report"].is_file()
     text = res["report"].read_text()
     assert "[studies/report.md](studies/report.md)" in text and "| s | 1 |" in text

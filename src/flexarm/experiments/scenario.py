@@ -156,7 +156,7 @@ ARM_FIELDS = {
 }
 
 
-def _is_number(x, integer: bool = False) -> bool:
+def _is_arm_number(x, integer: bool = False) -> bool:
     if isinstance(x, bool) or not isinstance(x, int | float):
         return False
     return not integer or isinstance(x, int)
@@ -166,10 +166,10 @@ def _coerce_arm(value, path: str):
     kind = ARM_FIELDS[path]
     integer = kind == "link_int"
     what = "an integer" if integer else "a number"
-    if _is_number(value, integer):
+    if _is_arm_number(value, integer):
         return value
     if kind != "arm" and isinstance(value, list) and value:
-        if all(_is_number(x, integer) for x in value):
+        if all(_is_arm_number(x, integer) for x in value):
             return value
     per_link = "" if kind == "arm" else " or a non-empty list of them (one per link)"
     raise ParameterError(f"scenario key {path} must be {what}{per_link}, got {value!r}")
