@@ -24,7 +24,6 @@ from numba import njit
 from .. import status as st
 from ..model import _kernels as kn
 from ._registry import LawSpec, register_law
-from .rbf import rbf_eval
 
 GAIN_IO = 0  # B = H11 + C H21 (eq. 8)
 GAIN_RIGID = 1  # B = M11⁻¹
@@ -209,111 +208,343 @@ def init_state(cd, q, qd):
     return s
 
 
+# --- the hot path --------------------------------------------------------------------------
+# The helpers below do exactly the floating-point operations of mv, outputs, inverse_small,
+# saturate, kn.joint_block and kn.cholesky_solve, in the same order, but into caller-owned
+# buffers (or on scalars for n = 2): one update makes a handful of allocations instead of
+# about forty.  Results are bitwise those of the plain helpers above.
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _dot_row(A, i, x, xo):
+    """Σ_j A[i, j] x[xo + j], accumulated from 0.0 like :func:`mv`."""
+    acc = 0.0
+    for j in range(A.shape[1]):
+        acc += A[i, j] * x[xo + j]
+    return acc
+
+
+@njit(cache=True, nogil=True)
+def _inv2(a00, a01, a10, a11):
+    """:func:`inverse_small` of a 2 x 2 matrix on scalars (the same operations, in order)."""
+    i00, i01, i10, i11 = 1.0, 0.0, 0.0, 1.0
+    scale = 0.0
+    scale = max(scale, abs(a00))
+    scale = max(scale, abs(a01))
+    scale = max(scale, abs(a10))
+    scale = max(scale, abs(a11))
+    if not (scale > 0.0 and np.isfinite(scale)):
+        return i00, i01, i10, i11, False
+    # column 0
+    if abs(a10) > abs(a00):
+        if abs(a10) <= 1e-13 * scale:
+            return i00, i01, i10, i11, False
+        a00, a10 = a10, a00
+        a01, a11 = a11, a01
+        i00, i10 = i10, i00
+        i01, i11 = i11, i01
+    elif abs(a00) <= 1e-13 * scale:
+        return i00, i01, i10, i11, False
+    d = 1.0 / a00
+    a00 *= d
+    i00 *= d
+    a01 *= d
+    i01 *= d
+    f = a10
+    if f != 0.0:
+        a10 -= f * a00
+        i10 -= f * i00
+        a11 -= f * a01
+        i11 -= f * i01
+    # column 1
+    if abs(a11) <= 1e-13 * scale:
+        return i00, i01, i10, i11, False
+    d = 1.0 / a11
+    a10 *= d
+    i10 *= d
+    a11 *= d
+    i11 *= d
+    f = a01
+    if f != 0.0:
+        a00 -= f * a10
+        i00 -= f * i10
+        a01 -= f * a11
+        i01 -= f * i11
+    return i00, i01, i10, i11, True
+
+
+@njit(cache=True, nogil=True)
+def _joint_block_into(q, ad, out, o):
+    """M11(q) row-major into out[o : o + n²]: :func:`kn.joint_block` of the fast form.
+
+    Same sum over the coefficient blocks in the same order; the blocks that are entirely
+    zero (``nz_blk``) are skipped, which leaves every partial sum bitwise unchanged (they
+    add ±0 to sums that start at +0).  The angle weights are made on the fly.
+    """
+    n, N = ad.n, ad.N
+    C = ad.coef
+    ang = ad.ang
+    na = ang.shape[0]
+    nb = 1 + 2 * na
+    nk = C.shape[0] // nb
+    for ij in range(n * n):
+        out[o + ij] = 0.0
+    for b in range(nb):
+        fb = 1.0
+        if b > 0:
+            a = (b - 1) // 2
+            sa = 0.0
+            for m in range(n):
+                sa += ang[a, m] * q[m]
+            fb = np.cos(sa) if b % 2 == 1 else np.sin(sa)
+        for k in range(nk):
+            r = b * nk + k
+            if ad.nz_blk[r] == ad.nz_blk[r + 1]:
+                continue
+            w = fb if k == 0 else fb * q[n + k - 1]
+            for i in range(n):
+                for j in range(n):
+                    out[o + i * n + j] += w * C[r, i * N + j]
+
+
+@njit(cache=True, nogil=True)
+def _gain_into(mode, C, ad, q, out, o):
+    """B of :func:`input_gain` row-major into out[o : o + n²]; returns ok."""
+    n = C.shape[0]
+    ok = True
+    if mode == GAIN_IO:
+        M = kn.mass_matrix(q, ad)
+        N = M.shape[0]
+        # kn.cholesky_solve's factor (made once: it is the same for every column)
+        L = np.zeros((N, N))
+        for j in range(N):
+            sj = M[j, j]
+            for k in range(j):
+                sj -= L[j, k] * L[j, k]
+            if not (sj > 0.0):
+                return False
+            L[j, j] = np.sqrt(sj)
+            for i in range(j + 1, N):
+                t = M[i, j]
+                for k in range(j):
+                    t -= L[i, k] * L[j, k]
+                L[i, j] = t / L[j, j]
+        Hc = np.empty((N, n))  # first n columns of H = M⁻¹
+        y = np.empty(N)
+        for c in range(n):
+            for i in range(N):
+                t = 1.0 if i == c else 0.0
+                for k in range(i):
+                    t -= L[i, k] * y[k]
+                y[i] = t / L[i, i]
+            for i in range(N - 1, -1, -1):
+                t = y[i]
+                for k in range(i + 1, N):
+                    t -= L[k, i] * Hc[k, c]
+                Hc[i, c] = t / L[i, i]
+        for i in range(n):
+            for j in range(n):
+                acc = Hc[i, j]
+                for k in range(N - n):
+                    acc += C[i, k] * Hc[n + k, j]
+                out[o + i * n + j] = acc
+    elif n == 2:
+        if ad.fast:
+            _joint_block_into(q, ad, out, o)
+            m00, m01, m10, m11 = out[o], out[o + 1], out[o + 2], out[o + 3]
+        else:
+            Mb = kn.joint_block(q, ad)
+            m00, m01, m10, m11 = Mb[0, 0], Mb[0, 1], Mb[1, 0], Mb[1, 1]
+        b00, b01, b10, b11, ok = _inv2(m00, m01, m10, m11)
+        out[o], out[o + 1], out[o + 2], out[o + 3] = b00, b01, b10, b11
+    else:
+        B, ok = inverse_small(kn.joint_block(q, ad))
+        for i in range(n):
+            for j in range(n):
+                out[o + i * n + j] = B[i, j]
+    if ok:
+        for ij in range(n * n):
+            if not np.isfinite(out[o + ij]):
+                return False
+    return ok
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _clip(ue, ui, lim):
+    """One component of :func:`saturate`: (u_ex, u)."""
+    tot = ue + ui
+    if tot > lim:
+        tot = lim
+        ue = lim - ui
+    elif tot < -lim:
+        tot = -lim
+        ue = -lim - ui
+    return ue, tot
+
+
 @njit(cache=True, nogil=True)
 def update(cd, ad, q, qd, yr, ydr, yddr, s):
     """One sample of the law.  Returns (u, u_ex, u_in, new_state, diag, status).
 
     status: :mod:`flexarm.status` OK, SINGULAR_B or TORQUE_NONFINITE.
     diag = [u_ex | u_in | ω̂ᵀϑ | D̂ | column norms of ω̂ | B (row-major)].
+
+    The arithmetic is that of the vector form (in comments); it is written out element
+    by element into one work buffer so that a sample allocates only what it returns.
     """
     n = cd.n
     P = cd.centers.shape[0]
+    C = cd.C
     diag = np.zeros(5 * n + n * n)
     s_new = s.copy()
-    u_in = internal_torque(cd.k_delta, cd.k_delta_dot, q, qd, n)
-    y, yd = outputs(cd.C, q, qd, n)
-    status = st.OK
-    e1 = y - yr
-    x2d = -mv(cd.k1, e1) + ydr
-    e2 = yd - x2d
-    x2d_dot = -mv(cd.k1, yd - ydr) + yddr
-    B, ok = input_gain(cd.input_gain, cd.C, ad, q)
+    u_in = np.empty(n)
+    u_ex = np.empty(n)
+    u = np.empty(n)
+    # work: y | ẏ | e1 | e2 | ẋ2d | v | k_d2 e2 | scratch (ẏ − ẏ_r, g, forcing + ẑ) |
+    # z or the forcing (2n) | ϑ (P)
+    w = np.empty(10 * n + P)
+    Y, YD, E1, E2, XD, V, KE, T, Z, TH = (
+        0,
+        n,
+        2 * n,
+        3 * n,
+        4 * n,
+        5 * n,
+        6 * n,
+        7 * n,
+        8 * n,
+        10 * n,
+    )
+    EST, DH, NRM, B = 2 * n, 3 * n, 4 * n, 5 * n  # in diag
+    for i in range(n):
+        # u_in = k_δ δ + k_δ̇ δ̇ ; y = θ + Cδ ; ẏ = θ̇ + Cδ̇
+        u_in[i] = _dot_row(cd.k_delta, i, q, n) + _dot_row(cd.k_delta_dot, i, qd, n)
+        w[Y + i] = q[i] + _dot_row(C, i, q, n)
+        w[YD + i] = qd[i] + _dot_row(C, i, qd, n)
+    for i in range(n):
+        w[E1 + i] = w[Y + i] - yr[i]
+        w[T + i] = w[YD + i] - ydr[i]
+    for i in range(n):
+        x2d = -_dot_row(cd.k1, i, w, E1) + ydr[i]  # x2d = −k1 e1 + ẏ_r
+        w[E2 + i] = w[YD + i] - x2d
+        w[XD + i] = -_dot_row(cd.k1, i, w, T) + yddr[i]  # ẋ2d = −k1(ẏ − ẏ_r) + ÿ_r
+    ok = _gain_into(cd.input_gain, C, ad, q, diag, B)
     if not ok:
-        return np.zeros(n), np.zeros(n), u_in, s_new, diag, st.SINGULAR_B
-    vv = -mv(cd.k2, e2) - e1 + x2d_dot
-    est = np.zeros(n)
-    th = np.empty(0)
+        return np.zeros(n), np.zeros(n), u_in, s_new, np.zeros(5 * n + n * n), st.SINGULAR_B
+    for i in range(n):  # v = −k2 e2 − e1 + ẋ2d
+        w[V + i] = -_dot_row(cd.k2, i, w, E2) - w[E1 + i] + w[XD + i]
     if cd.use_nn:
-        z = np.empty(2 * n)
         for i in range(n):
-            z[i] = y[i] if cd.nn_input == NNIN_Y else e1[i]
-            z[n + i] = yd[i] if cd.nn_input == NNIN_Y else e2[i]
-        th = rbf_eval(z, cd.nn_scale, cd.centers, cd.inv_b2)
-        # est = ω̂ᵀϑ, ω̂ = s[n : n + P n] as a row-major (P, n) matrix
+            w[Z + i] = w[Y + i] if cd.nn_input == NNIN_Y else w[E1 + i]
+            w[Z + n + i] = w[YD + i] if cd.nn_input == NNIN_Y else w[E2 + i]
+        # ϑ = rbf_eval(z) ; est = ω̂ᵀϑ with ω̂ = s[n : n + P n] row-major (P, n)
+        din = cd.centers.shape[1]
+        for p in range(P):
+            acc = 0.0
+            for k in range(din):
+                dz = cd.nn_scale[k] * w[Z + k] - cd.centers[p, k]
+                acc += dz * dz
+            w[TH + p] = np.exp(-acc * cd.inv_b2)
         for j in range(n):
             acc = 0.0
             for p in range(P):
-                acc += s[n + p * n + j] * th[p]
-            est[j] = acc
-        vv = vv - est
-    dhat = np.zeros(n)
+                acc += s[n + p * n + j] * w[TH + p]
+            diag[EST + j] = acc
+        for i in range(n):
+            w[V + i] = w[V + i] - diag[EST + i]
     if cd.use_dob:
-        zh = s[n + P * n :]
-        dhat = zh + mv(cd.kd2, e2)
-        vv = vv - dhat
+        zo = n + P * n
+        for i in range(n):  # D̂ = ẑ + k_d2 e2
+            w[KE + i] = _dot_row(cd.kd2, i, w, E2)
+            diag[DH + i] = s[zo + i] + w[KE + i]
+        for i in range(n):
+            w[V + i] = w[V + i] - diag[DH + i]
     if cd.use_model:
         r = kn.generalized_rhs(q, qd, np.zeros(n), ad)
         qdd0, _okm = kn.cholesky_solve(kn.mass_matrix(q, ad), r)
-        est = qdd0[:n] + mv(cd.C, qdd0, n)
-        vv = vv - est
-    Binv, oks = inverse_small(B.copy())
-    u_ex = mv(Binv, vv)
+        for i in range(n):
+            diag[EST + i] = qdd0[i] + _dot_row(C, i, qdd0, n)
+        for i in range(n):
+            w[V + i] = w[V + i] - diag[EST + i]
+    # u_ex = B⁻¹ v, then clipped (the estimators see the torque actually applied)
+    if n == 2:
+        m00, m01, m10, m11, oks = _inv2(diag[B], diag[B + 1], diag[B + 2], diag[B + 3])
+        u_ex[0] = 0.0 + m00 * w[V] + m01 * w[V + 1]
+        u_ex[1] = 0.0 + m10 * w[V] + m11 * w[V + 1]
+    else:
+        Bm = diag[B:].copy().reshape((n, n))
+        Binv, oks = inverse_small(Bm)
+        for i in range(n):
+            u_ex[i] = _dot_row(Binv, i, w, V)
     if not oks:
-        return np.zeros(n), np.zeros(n), u_in, s_new, diag, st.SINGULAR_B
-    u_ex, _u = saturate(u_ex, u_in, cd.torque_limit)
-    bu = mv(B, u_ex)  # the estimators see the torque actually applied
+        return np.zeros(n), np.zeros(n), u_in, s_new, np.zeros(5 * n + n * n), st.SINGULAR_B
+    for i in range(n):
+        u_ex[i], _t = _clip(u_ex[i], u_in[i], cd.torque_limit)
+    for i in range(n):  # bu = B u_ex, kept in u (overwritten at the end)
+        acc = 0.0
+        for j in range(n):
+            acc += diag[B + i * n + j] * u_ex[j]
+        u[i] = acc
     # adaptive laws (25), (28), (41)
     if cd.use_nn:
-        x2h = s[:n]
-        zn = yd - x2h
-        g = e2 + cd.gamma_z * zn
+        for j in range(n):
+            zn = w[YD + j] - s[j]  # ẏ − x̂2
+            w[T + j] = w[E2 + j] + cd.gamma_z * zn  # g = e2 + γ_z zn
+            if cd.adapt == ADAPT_EULER:
+                s_new[j] = s[j] + cd.Ts * (diag[EST + j] + u[j] + cd.beta * zn)
+            else:
+                a = np.exp(-cd.beta * cd.Ts)
+                s_new[j] = a * s[j] + (1.0 - a) / cd.beta * (
+                    diag[EST + j] + u[j] + cd.beta * w[YD + j]
+                )
         # one pass over ω̂ (element by element, the same operations as the matrix form)
         if cd.adapt == ADAPT_EULER:
-            x2h_new = x2h + cd.Ts * (est + bu + cd.beta * zn)
             tg = cd.Ts * cd.gamma
             for p in range(P):
                 for j in range(n):
-                    w = s[n + p * n + j]
-                    s_new[n + p * n + j] = w + tg * (th[p] * g[j] - cd.xi * w)
+                    wo = s[n + p * n + j]
+                    s_new[n + p * n + j] = wo + tg * (w[TH + p] * w[T + j] - cd.xi * wo)
         else:
-            a = np.exp(-cd.beta * cd.Ts)
-            x2h_new = a * x2h + (1.0 - a) / cd.beta * (est + bu + cd.beta * yd)
             gx = cd.gamma * cd.xi
             if gx > 0.0:
                 aw = np.exp(-gx * cd.Ts)
                 cw = (1.0 - aw) / cd.xi
                 for p in range(P):
                     for j in range(n):
-                        w = s[n + p * n + j]
-                        s_new[n + p * n + j] = aw * w + cw * (th[p] * g[j])
+                        wo = s[n + p * n + j]
+                        s_new[n + p * n + j] = aw * wo + cw * (w[TH + p] * w[T + j])
             else:
                 tg = cd.Ts * cd.gamma
                 for p in range(P):
                     for j in range(n):
-                        s_new[n + p * n + j] = s[n + p * n + j] + tg * (th[p] * g[j])
-        s_new[:n] = x2h_new
+                        s_new[n + p * n + j] = s[n + p * n + j] + tg * (w[TH + p] * w[T + j])
         for j in range(n):
             acc = 0.0
             for p in range(P):
-                w = s[n + p * n + j]
-                acc += w * w
-            diag[4 * n + j] = np.sqrt(acc)
+                wo = s[n + p * n + j]
+                acc += wo * wo
+            diag[NRM + j] = np.sqrt(acc)
     if cd.use_dob:
-        zh = s[n + P * n :]
-        forcing = bu + mv(cd.kd2, e2) - x2d_dot
-        if cd.adapt == ADAPT_EULER:
-            zh_new = zh - cd.Ts * mv(cd.kd2, forcing + zh)
-        else:
-            zh_new = mv(cd.dob_phi, zh) - forcing + mv(cd.dob_phi, forcing)
-        s_new[n + P * n :] = zh_new
-    diag[2 * n : 3 * n] = est
-    diag[3 * n : 4 * n] = dhat
-    diag[5 * n :] = B.reshape(n * n)
-    u_ex, u = saturate(u_ex, u_in, cd.torque_limit)
-    if not np.all(np.isfinite(u)):
-        status = st.TORQUE_NONFINITE
-    diag[:n] = u_ex
-    diag[n : 2 * n] = u_in
+        zo = n + P * n
+        for i in range(n):  # forcing = B u_ex + k_d2 e2 − ẋ2d, kept in the scratch Z
+            w[Z + i] = u[i] + w[KE + i] - w[XD + i]
+        if cd.adapt == ADAPT_EULER:  # ẑ ← ẑ − Ts k_d2 (forcing + ẑ)
+            for i in range(n):
+                w[T + i] = w[Z + i] + s[zo + i]
+            for i in range(n):
+                s_new[zo + i] = s[zo + i] - cd.Ts * _dot_row(cd.kd2, i, w, T)
+        else:  # ẑ ← Φ ẑ − forcing + Φ forcing
+            for i in range(n):
+                s_new[zo + i] = (
+                    _dot_row(cd.dob_phi, i, s, zo) - w[Z + i] + _dot_row(cd.dob_phi, i, w, Z)
+                )
+    finite = True
+    for i in range(n):
+        u_ex[i], u[i] = _clip(u_ex[i], u_in[i], cd.torque_limit)
+        finite = finite and np.isfinite(u[i])
+        diag[i] = u_ex[i]
+        diag[n + i] = u_in[i]
+    status = st.OK if finite else st.TORQUE_NONFINITE
     return u, u_ex, u_in, s_new, diag, status
 
 

@@ -1,0 +1,139 @@
+"""Per-call cost of each compiled control law and of one closed-loop sample.
+
+Run ``python benchmarks/bench_law.py [--calls 20000] [--repeats 5] [--runs 3]``.
+
+* Law updates (µs per call): ``law_update`` of composite learning, error learning
+  (feasible-case1), the disturbance observer and plain backstepping (feasible-case2), a
+  joint PD and an LQR law (paper arm, 2 x 2 modes), each called ``--calls`` times inside
+  a compiled loop at a fixed mid-run state (the state after 0.5 s of the feasible-case1
+  composite run), so that neither Python nor numba dispatch is in the figure.
+* Plant: one right-hand-side evaluation of the loop (``_loop._rhs``: q̈ under a held
+  torque and the disturbance), the unit the RK4 step costs four of.
+* Closed loop: the 10-s feasible-case1 runs of both controllers through
+  ``flexarm.sim.simulate`` (10 000 samples at Ts = dt = 1 ms, one RK4 step per sample):
+  wall time of the whole call, µs per sample, and runs per second.
+
+Medians of ``--repeats`` (law and plant) or ``--runs`` (closed loop) measurements, with
+warm-up calls first so that numba compilation is left out (on a shared machine, compare
+figures from the same run).
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description="per-call cost of the compiled laws")
+    ap.add_argument("--calls", type=int, default=20000, help="law calls per measurement")
+    ap.add_argument("--repeats", type=int, default=5, help="measurements per law (median)")
+    ap.add_argument("--runs", type=int, default=3, help="10-s closed-loop runs (median)")
+    args = ap.parse_args(argv)
+    calls = max(1, args.calls)
+    repeats = max(1, args.repeats)
+
+    import numpy as np
+    from numba import njit
+
+    import flexarm
+    from flexarm.control import JointPD, lqr_control
+    from flexarm.control._registry import law_update
+    from flexarm.experiments.runner import build
+    from flexarm.experiments.scenario import load_scenario
+    from flexarm.sim import _loop, simulate
+
+    @njit(nogil=True)
+    def law_loop(cd, ad, q, qd, yr, ydr, yddr, s, count):
+        acc = 0.0
+        for _ in range(count):
+            u, u_ex, u_in, s_new, diag, status = law_update(cd, ad, q, qd, yr, ydr, yddr, s)
+            acc += u[0] + u_ex[0] + u_in[0] + diag[0] + status
+            if s_new.shape[0] > 0:
+                acc += s_new[0]
+        return acc
+
+    @njit(nogil=True)
+    def rhs_loop(ad, dd, x, u, kdel, count):
+        acc = 0.0
+        for _ in range(count):
+            k, ok = _loop._rhs(ad, dd, x, 0.0, u, kdel, kdel, False)
+            acc += k[-1] + ok
+        return acc
+
+    def per_call(fn, *a):
+        fn(*a, 10)  # compile / warm up
+        ts = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            fn(*a, calls)
+            ts.append((time.perf_counter() - t0) / calls * 1e6)
+        return statistics.median(ts)
+
+    cfg1 = load_scenario("feasible-case1")
+    s1 = build(cfg1)
+    cfg2 = load_scenario("feasible-case2")
+    s2 = build(cfg2)
+    arm = s1.arm
+    dt = cfg1["sim"]["dt"]
+    # a mid-run state: the composite run after 0.5 s
+    r = simulate(
+        arm,
+        s1.controllers["composite"],
+        s1.reference,
+        t_final=0.5,
+        dt=dt,
+        disturbance=s1.disturbance,
+    )
+    x = np.concatenate([r.q[-1], r.qdot[-1]])
+    N = arm.N
+    q, qd = x[:N].copy(), x[N:].copy()
+    t = 0.5
+    yr, ydr, yddr = (np.asarray(a, dtype=float) for a in s1.reference(t))
+
+    pd = JointPD(arm, sample_period=0.001, kp=[20.0, 10.0], kd=[3.0, 2.0])
+    lqr = lqr_control(arm, 0.001, Q=np.ones(2 * N), R=np.ones(arm.n))
+    laws = [
+        ("composite (feasible-case1)", s1.controllers["composite"]),
+        ("error (feasible-case1)", s1.controllers["error"]),
+        ("observer (feasible-case2)", s2.controllers["observer"]),
+        ("no_observer (feasible-case2)", s2.controllers["no_observer"]),
+        ("joint PD", pd),
+        ("LQR", lqr),
+    ]
+    print(f"flexarm {flexarm.__version__}, arm N = {N}, n = {arm.n}")
+    print(f"  {'law update':<34}{'µs/call':>10}")
+    for label, c in laws:
+        s = np.asarray(c.init_state(0.0, q, qd, None), dtype=float)
+        us = per_call(law_loop, c.data, arm.data, q, qd, yr, ydr, yddr, s)
+        print(f"  {label:<34}{us:10.2f}")
+    from flexarm.sim.disturbance import SinusoidalDisturbance
+
+    dd = (s1.disturbance or SinusoidalDisturbance.none()).data(arm.n)
+    kdel = np.zeros((arm.n, N - arm.n))
+    us = per_call(rhs_loop, arm.data, dd, x, np.zeros(arm.n), kdel)
+    print(f"  {'plant RHS _loop._rhs (1 of 4/step)':<34}{us:10.2f}")
+
+    T = cfg1["sim"]["t_final"]
+    print(f"\n  feasible-case1, T = {T:g} s, dt = {dt:g} s")
+    print(f"  {'closed loop (simulate)':<34}{'wall (s)':>10}{'µs/sample':>11}{'runs/s':>9}")
+    for nm, c in s1.controllers.items():
+        K = round(T / c.sample_period)
+
+        def run(c=c):
+            return simulate(arm, c, s1.reference, t_final=T, dt=dt, disturbance=s1.disturbance)
+
+        run()
+        ts = []
+        for _ in range(max(1, args.runs)):
+            t0 = time.perf_counter()
+            res = run()
+            ts.append(time.perf_counter() - t0)
+        w = statistics.median(ts)
+        print(f"  {nm + ' (' + res.status + ')':<34}{w:10.4f}{w / K * 1e6:11.2f}{1 / w:9.1f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
