@@ -439,10 +439,12 @@ def update(cd, ad, q, qd, yr, ydr, yddr, s):
             w[Z + n + i] = w[YD + i] if cd.nn_input == NNIN_Y else w[E2 + i]
         # ϑ = rbf_eval(z) ; est = ω̂ᵀϑ with ω̂ = s[n : n + P n] row-major (P, n)
         din = cd.centers.shape[1]
+        for k in range(din):  # scale ⊙ z, once for all centres
+            w[Z + k] = cd.nn_scale[k] * w[Z + k]
         for p in range(P):
             acc = 0.0
             for k in range(din):
-                dz = cd.nn_scale[k] * w[Z + k] - cd.centers[p, k]
+                dz = w[Z + k] - cd.centers[p, k]
                 acc += dz * dz
             w[TH + p] = np.exp(-acc * cd.inv_b2)
         for j in range(n):
@@ -552,9 +554,14 @@ def update(cd, ad, q, qd, yr, ydr, yddr, s):
 def truth(cd, qdd, u_ex, diag):
     """The lumped unknown the NN / observer estimates, ÿ − B u_ex, from the plant's q̈."""
     n = cd.n
-    ydd = qdd[:n] + mv(cd.C, qdd, n)
-    Bm = diag[5 * n :].copy().reshape((n, n))
-    return ydd - mv(Bm, u_ex)
+    out = np.empty(n)
+    for i in range(n):  # ÿ = q̈[:n] + C q̈[n:], minus (B u_ex) with B row-major in diag
+        ydd = qdd[i] + _dot_row(cd.C, i, qdd, n)
+        acc = 0.0
+        for j in range(n):
+            acc += diag[5 * n + i * n + j] * u_ex[j]
+        out[i] = ydd - acc
+    return out
 
 
 register_law(BacksteppingData, init=init_state, update=update, truth=truth)

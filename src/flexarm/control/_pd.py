@@ -8,7 +8,7 @@ import numpy as np
 from numba import njit
 
 from .. import status as st
-from ._law import internal_torque, mv, saturate
+from ._law import _clip, _dot_row
 from ._registry import LawSpec, register_law
 
 
@@ -49,21 +49,31 @@ def no_state(cd, q, qd):
 
 @njit(cache=True, nogil=True)
 def _finish(n, u_ex, u_in, s, lim):
-    diag = np.zeros(2 * n)
-    u_ex, u = saturate(u_ex, u_in, lim)
-    status = st.OK
-    if not np.all(np.isfinite(u)):
-        status = st.TORQUE_NONFINITE
-    diag[:n] = u_ex
-    diag[n : 2 * n] = u_in
+    """Clip u = u_ex + u_in (:func:`saturate`, in place on u_ex) and make the return tuple."""
+    diag = np.empty(2 * n)
+    u = np.empty(n)
+    finite = True
+    for i in range(n):
+        u_ex[i], u[i] = _clip(u_ex[i], u_in[i], lim)
+        finite = finite and np.isfinite(u[i])
+        diag[i] = u_ex[i]
+        diag[n + i] = u_in[i]
+    status = st.OK if finite else st.TORQUE_NONFINITE
     return u, u_ex, u_in, s.copy(), diag, status
 
 
 @njit(cache=True, nogil=True)
 def pd_update(cd, ad, q, qd, yr, ydr, yddr, s):
     n = cd.n
-    u_in = internal_torque(cd.k_delta, cd.k_delta_dot, q, qd, n)
-    u_ex = mv(cd.kp, yr - q[:n]) + mv(cd.kd, ydr - qd[:n])
+    u_in = np.empty(n)
+    u_ex = np.empty(n)
+    e = np.empty(2 * n)  # [y_r − θ | ẏ_r − θ̇]
+    for i in range(n):
+        u_in[i] = _dot_row(cd.k_delta, i, q, n) + _dot_row(cd.k_delta_dot, i, qd, n)
+        e[i] = yr[i] - q[i]
+        e[n + i] = ydr[i] - qd[i]
+    for i in range(n):  # u_ex = k_p (y_r − θ) + k_d (ẏ_r − θ̇)
+        u_ex[i] = _dot_row(cd.kp, i, e, 0) + _dot_row(cd.kd, i, e, n)
     return _finish(n, u_ex, u_in, s, cd.torque_limit)
 
 

@@ -28,7 +28,7 @@ from .. import _validation as v
 from .. import status as st
 from ..errors import ParameterError
 from ..model import FlexibleArm
-from ._law import saturate
+from ._law import _clip
 from ._registry import LawSpec, register_law
 from .builtin import CompiledController
 
@@ -55,32 +55,30 @@ def _lqr_init(cd, q, qd):
 @njit(cache=True, nogil=True)
 def _lqr_update(cd, ad, q, qd, yr, ydr, yddr, s):
     n, N = cd.n, cd.N
-    x = np.empty(2 * N)
+    w = np.empty(4 * N)  # [x | z]
     for i in range(N):
-        x[i] = q[i] - cd.q0[i]
-        x[N + i] = qd[i]
-    z = np.zeros(2 * N)
-    for i in range(2 * N):
+        w[i] = q[i] - cd.q0[i]
+        w[N + i] = qd[i]
+    for i in range(2 * N):  # z = T x
         acc = 0.0
         for j in range(2 * N):
-            acc += cd.T[i, j] * x[j]
-        z[i] = acc
+            acc += cd.T[i, j] * w[j]
+        w[2 * N + i] = acc
     for i in range(n):  # r = [y_r, 0, ẏ_r, 0] relative to q0
-        z[i] -= yr[i] - cd.q0[i]
-        z[N + i] -= ydr[i]
+        w[2 * N + i] -= yr[i] - cd.q0[i]
+        w[3 * N + i] -= ydr[i]
     u_ex = np.empty(n)
-    for i in range(n):
+    u = np.empty(n)
+    diag = np.empty(n)
+    finite = True
+    for i in range(n):  # u = u0 − K z, clipped like saturate(u_ex, 0)
         acc = 0.0
         for j in range(2 * N):
-            acc += cd.K[i, j] * z[j]
-        u_ex[i] = cd.u0[i] - acc
-    u_ex, u = saturate(u_ex, np.zeros(n), cd.torque_limit)
-    status = st.OK
-    if not np.all(np.isfinite(u)):
-        status = st.TORQUE_NONFINITE
-    diag = np.empty(n)
-    for i in range(n):
+            acc += cd.K[i, j] * w[2 * N + j]
+        u_ex[i], u[i] = _clip(cd.u0[i] - acc, 0.0, cd.torque_limit)
+        finite = finite and np.isfinite(u[i])
         diag[i] = u_ex[i]
+    status = st.OK if finite else st.TORQUE_NONFINITE
     return u, u_ex, np.zeros(n), s.copy(), diag, status
 
 

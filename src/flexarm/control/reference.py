@@ -64,6 +64,24 @@ def ref_eval(r, k, t):
     return y, yd, ydd
 
 
+@njit(cache=True, nogil=True)
+def ref_eval_into(r, k, t, out):
+    """:func:`ref_eval` into the rows of ``out`` (3, n): y_r, ẏ_r, ÿ_r (the same values)."""
+    n = out.shape[1]
+    if r.kind == REF_TABLE:
+        for j in range(3):
+            for i in range(n):
+                out[j, i] = r.table[k, j, i]
+        return
+    for i in range(n):
+        w = 2.0 * np.pi * r.frequency[i]
+        arg = w * t + r.phase[i]
+        c, s = np.cos(arg), np.sin(arg)
+        out[0, i] = r.offset[i] + r.amplitude[i] * c
+        out[1, i] = -r.amplitude[i] * w * s
+        out[2, i] = -r.amplitude[i] * w * w * c
+
+
 @dataclass(frozen=True)
 class SinusoidalReference:
     """``y_r,i(t) = offset_i + amplitude_i cos(2π frequency_i t + phase_i)`` (rad, Hz).

@@ -17,7 +17,7 @@ from numba import njit
 
 from .. import status as st
 from ..control._registry import law_init, law_truth, law_update
-from ..control.reference import ref_eval
+from ..control.reference import ref_eval, ref_eval_into
 from ..model import _kernels as kn
 from .disturbance import dist_eval
 
@@ -186,16 +186,25 @@ def run_samples(
     k_last = k_end if final else k_end - 1
     t_fail = np.nan
     x_fail = x.copy()
+    # per-sample inputs of the law, refilled in place (the law is pure: it keeps no
+    # reference to them and returns new arrays)
+    n = ad.n
+    q = np.empty(N)
+    qd = np.empty(N)
+    R = np.empty((3, n))
+    yr, ydr, yddr = R[0], R[1], R[2]
     for k in range(k0, k_end + 1):
         if k == k_end and not final:
             break
         t = k * Ts
-        q = x[:N].copy()
-        qd = x[N:].copy()
-        yr, ydr, yddr = ref_eval(rd, k, t)
+        for i in range(N):
+            q[i] = x[i]
+            qd[i] = x[N + i]
+        ref_eval_into(rd, k, t, R)
         X[k] = x
-        fd = dist_eval(dd, t)
-        FD[k] = fd
+        fdv = dd.offset + dd.amplitude * np.sin(dd.omega * t + dd.phase)  # dist_eval
+        for i in range(n):
+            FD[k, i] = dd.mask[i] * fdv
         if not _finite3(yr, ydr, yddr):
             status = st.REFERENCE_NONFINITE
             k_last = k
