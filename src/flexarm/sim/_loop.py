@@ -69,18 +69,20 @@ def rk4_rest(ad, dd, x, t, h, u_hold, kdel, kdeld, cont, k1, ok1):
     Returns (x_next, status): OK, or the status of the first failing stage.
     """
     m = x.shape[0]
-    xs = np.empty(m)
-    acc = k1.copy()
     if not ok1:
         return x.copy(), _stage_status(x)
+    xs = np.empty(m)
     for i in range(m):
         xs[i] = x[i] + 0.5 * h * k1[i]
     k2, ok2 = _rhs(ad, dd, xs, t + 0.5 * h, u_hold, kdel, kdeld, cont)
     if not ok2:
         return xs, _stage_status(xs)
+    # the stage sum k1 + 2 k2 + 2 k3 is accumulated in k2's array (ours: _rhs returns a
+    # new one), in the same order as in a separate buffer
+    acc = k2
     for i in range(m):
         xs[i] = x[i] + 0.5 * h * k2[i]
-        acc[i] += 2.0 * k2[i]
+        acc[i] = k1[i] + 2.0 * k2[i]
     k3, ok3 = _rhs(ad, dd, xs, t + 0.5 * h, u_hold, kdel, kdeld, cont)
     if not ok3:
         return xs, _stage_status(xs)
