@@ -13,8 +13,8 @@ Run ``python benchmarks/bench_law.py [--calls 20000] [--repeats 5] [--runs 3]``.
   ``flexarm.sim.simulate`` (10 000 samples at Ts = dt = 1 ms, one RK4 step per sample):
   wall time of the whole call, µs per sample, and runs per second.
 
-Medians of ``--repeats`` (law and plant) or ``--runs`` (closed loop) measurements, with
-warm-up calls first so that numba compilation is left out (on a shared machine, compare
+Medians (and minima: the least disturbed figure on a shared machine) of ``--repeats``
+(law and plant) or ``--runs`` (closed loop) measurements, with warm-up calls first so that numba compilation is left out (on a shared machine, compare
 figures from the same run).
 """
 
@@ -69,7 +69,7 @@ def main(argv=None) -> int:
             t0 = time.perf_counter()
             fn(*a, calls)
             ts.append((time.perf_counter() - t0) / calls * 1e6)
-        return statistics.median(ts)
+        return statistics.median(ts), min(ts)
 
     cfg1 = load_scenario("feasible-case1")
     s1 = build(cfg1)
@@ -103,21 +103,23 @@ def main(argv=None) -> int:
         ("LQR", lqr),
     ]
     print(f"flexarm {flexarm.__version__}, arm N = {N}, n = {arm.n}")
-    print(f"  {'law update':<34}{'µs/call':>10}")
+    print(f"  {'law update':<34}{'µs/call':>10}{'min':>8}")
     for label, c in laws:
         s = np.asarray(c.init_state(0.0, q, qd, None), dtype=float)
-        us = per_call(law_loop, c.data, arm.data, q, qd, yr, ydr, yddr, s)
-        print(f"  {label:<34}{us:10.2f}")
+        us, lo = per_call(law_loop, c.data, arm.data, q, qd, yr, ydr, yddr, s)
+        print(f"  {label:<34}{us:10.2f}{lo:8.2f}")
     from flexarm.sim.disturbance import SinusoidalDisturbance
 
     dd = (s1.disturbance or SinusoidalDisturbance.none()).data(arm.n)
     kdel = np.zeros((arm.n, N - arm.n))
-    us = per_call(rhs_loop, arm.data, dd, x, np.zeros(arm.n), kdel)
-    print(f"  {'plant RHS _loop._rhs (1 of 4/step)':<34}{us:10.2f}")
+    us, lo = per_call(rhs_loop, arm.data, dd, x, np.zeros(arm.n), kdel)
+    print(f"  {'plant RHS _loop._rhs (1 of 4/step)':<34}{us:10.2f}{lo:8.2f}")
 
     T = cfg1["sim"]["t_final"]
     print(f"\n  feasible-case1, T = {T:g} s, dt = {dt:g} s")
-    print(f"  {'closed loop (simulate)':<34}{'wall (s)':>10}{'µs/sample':>11}{'runs/s':>9}")
+    print(
+        f"  {'closed loop (simulate)':<34}{'wall (s)':>10}{'min':>8}{'µs/sample':>11}{'runs/s':>9}"
+    )
     for nm, c in s1.controllers.items():
         K = round(T / c.sample_period)
 
@@ -131,7 +133,8 @@ def main(argv=None) -> int:
             res = run()
             ts.append(time.perf_counter() - t0)
         w = statistics.median(ts)
-        print(f"  {nm + ' (' + res.status + ')':<34}{w:10.4f}{w / K * 1e6:11.2f}{1 / w:9.1f}")
+        label = f"{nm} ({res.status})"
+        print(f"  {label:<34}{w:10.4f}{min(ts):8.4f}{w / K * 1e6:11.2f}{1 / w:9.1f}")
     return 0
 
 
