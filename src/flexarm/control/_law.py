@@ -224,7 +224,7 @@ def _dot_row(A, i, x, xo):
     return acc
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _inv2(a00, a01, a10, a11):
     """:func:`inverse_small` of a 2 x 2 matrix on scalars (the same operations, in order)."""
     i00, i01, i10, i11 = 1.0, 0.0, 0.0, 1.0
@@ -273,7 +273,7 @@ def _inv2(a00, a01, a10, a11):
     return i00, i01, i10, i11, True
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _joint_block_into(q, ad, out, o):
     """M11(q) row-major into out[o : o + n²]: :func:`kn.joint_block` of the fast form.
 
@@ -307,7 +307,7 @@ def _joint_block_into(q, ad, out, o):
                     out[o + i * n + j] += w * C[r, i * N + j]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _gain_into(mode, C, ad, q, out, o):
     """B of :func:`input_gain` row-major into out[o : o + n²]; returns ok."""
     n = C.shape[0]
@@ -394,7 +394,11 @@ def update(cd, ad, q, qd, yr, ydr, yddr, s):
     """
     n = cd.n
     P = cd.centers.shape[0]
-    C = cd.C
+    # the law's arrays as locals, read once (each attribute read of a record costs a
+    # reference-count pair in compiled code)
+    C, k1, k2, kd2 = cd.C, cd.k1, cd.k2, cd.kd2
+    kdel, kdeld = cd.k_delta, cd.k_delta_dot
+    centers, scale = cd.centers, cd.nn_scale
     diag = np.zeros(5 * n + n * n)
     s_new = s.copy()
     u_in = np.empty(n)
@@ -418,33 +422,33 @@ def update(cd, ad, q, qd, yr, ydr, yddr, s):
     EST, DH, NRM, B = 2 * n, 3 * n, 4 * n, 5 * n  # in diag
     for i in range(n):
         # u_in = k_δ δ + k_δ̇ δ̇ ; y = θ + Cδ ; ẏ = θ̇ + Cδ̇
-        u_in[i] = _dot_row(cd.k_delta, i, q, n) + _dot_row(cd.k_delta_dot, i, qd, n)
+        u_in[i] = _dot_row(kdel, i, q, n) + _dot_row(kdeld, i, qd, n)
         w[Y + i] = q[i] + _dot_row(C, i, q, n)
         w[YD + i] = qd[i] + _dot_row(C, i, qd, n)
     for i in range(n):
         w[E1 + i] = w[Y + i] - yr[i]
         w[T + i] = w[YD + i] - ydr[i]
     for i in range(n):
-        x2d = -_dot_row(cd.k1, i, w, E1) + ydr[i]  # x2d = −k1 e1 + ẏ_r
+        x2d = -_dot_row(k1, i, w, E1) + ydr[i]  # x2d = −k1 e1 + ẏ_r
         w[E2 + i] = w[YD + i] - x2d
-        w[XD + i] = -_dot_row(cd.k1, i, w, T) + yddr[i]  # ẋ2d = −k1(ẏ − ẏ_r) + ÿ_r
+        w[XD + i] = -_dot_row(k1, i, w, T) + yddr[i]  # ẋ2d = −k1(ẏ − ẏ_r) + ÿ_r
     ok = _gain_into(cd.input_gain, C, ad, q, diag, B)
     if not ok:
         return np.zeros(n), np.zeros(n), u_in, s_new, np.zeros(5 * n + n * n), st.SINGULAR_B
     for i in range(n):  # v = −k2 e2 − e1 + ẋ2d
-        w[V + i] = -_dot_row(cd.k2, i, w, E2) - w[E1 + i] + w[XD + i]
+        w[V + i] = -_dot_row(k2, i, w, E2) - w[E1 + i] + w[XD + i]
     if cd.use_nn:
         for i in range(n):
             w[Z + i] = w[Y + i] if cd.nn_input == NNIN_Y else w[E1 + i]
             w[Z + n + i] = w[YD + i] if cd.nn_input == NNIN_Y else w[E2 + i]
         # ϑ = rbf_eval(z) ; est = ω̂ᵀϑ with ω̂ = s[n : n + P n] row-major (P, n)
-        din = cd.centers.shape[1]
+        din = centers.shape[1]
         for k in range(din):  # scale ⊙ z, once for all centres
-            w[Z + k] = cd.nn_scale[k] * w[Z + k]
+            w[Z + k] = scale[k] * w[Z + k]
         for p in range(P):
             acc = 0.0
             for k in range(din):
-                dz = w[Z + k] - cd.centers[p, k]
+                dz = w[Z + k] - centers[p, k]
                 acc += dz * dz
             w[TH + p] = np.exp(-acc * cd.inv_b2)
         for j in range(n):
@@ -457,7 +461,7 @@ def update(cd, ad, q, qd, yr, ydr, yddr, s):
     if cd.use_dob:
         zo = n + P * n
         for i in range(n):  # D̂ = ẑ + k_d2 e2
-            w[KE + i] = _dot_row(cd.kd2, i, w, E2)
+            w[KE + i] = _dot_row(kd2, i, w, E2)
             diag[DH + i] = s[zo + i] + w[KE + i]
         for i in range(n):
             w[V + i] = w[V + i] - diag[DH + i]
@@ -534,7 +538,7 @@ def update(cd, ad, q, qd, yr, ydr, yddr, s):
             for i in range(n):
                 w[T + i] = w[Z + i] + s[zo + i]
             for i in range(n):
-                s_new[zo + i] = s[zo + i] - cd.Ts * _dot_row(cd.kd2, i, w, T)
+                s_new[zo + i] = s[zo + i] - cd.Ts * _dot_row(kd2, i, w, T)
         else:  # ẑ ← Φ ẑ − forcing + Φ forcing
             for i in range(n):
                 s_new[zo + i] = (
