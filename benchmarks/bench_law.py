@@ -13,8 +13,11 @@ Run ``python benchmarks/bench_law.py [--calls 20000] [--repeats 5] [--runs 3]``.
   ``flexarm.sim.simulate`` (10 000 samples at Ts = dt = 1 ms, one RK4 step per sample):
   wall time of the whole call, µs per sample, and runs per second.
 
-Medians (and minima: the least disturbed figure on a shared machine) of ``--repeats``
-(law and plant) or ``--runs`` (closed loop) measurements, with warm-up calls first so that numba compilation is left out (on a shared machine, compare
+Wall-clock medians, and the minimum of the thread's CPU time (``time.thread_time``: on a
+shared machine it leaves out the time the process waits for a core, so it is the steadier
+figure), of ``--repeats`` (law and plant) or ``--runs`` (closed loop) measurements; the
+law loop perturbs θ1 by < 1e-8 rad each call so that nothing is hoisted out of it; warm-up
+calls first so that numba compilation is left out (on a shared machine, compare
 figures from the same run).
 """
 
@@ -47,11 +50,14 @@ def main(argv=None) -> int:
     @njit(nogil=True)
     def law_loop(cd, ad, q, qd, yr, ydr, yddr, s, count):
         acc = 0.0
-        for _ in range(count):
+        q0 = q[0]
+        for i in range(count):
+            q[0] = q0 + 1e-9 * (i % 7)  # not loop-invariant: nothing is hoisted out
             u, u_ex, u_in, s_new, diag, status = law_update(cd, ad, q, qd, yr, ydr, yddr, s)
             acc += u[0] + u_ex[0] + u_in[0] + diag[0] + status
             if s_new.shape[0] > 0:
                 acc += s_new[0]
+        q[0] = q0
         return acc
 
     @njit(nogil=True)
@@ -64,12 +70,13 @@ def main(argv=None) -> int:
 
     def per_call(fn, *a):
         fn(*a, 10)  # compile / warm up
-        ts = []
+        ts, cs = [], []
         for _ in range(repeats):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             fn(*a, calls)
+            cs.append((time.thread_time() - c0) / calls * 1e6)
             ts.append((time.perf_counter() - t0) / calls * 1e6)
-        return statistics.median(ts), min(ts)
+        return statistics.median(ts), min(cs)
 
     cfg1 = load_scenario("feasible-case1")
     s1 = build(cfg1)
@@ -103,23 +110,22 @@ def main(argv=None) -> int:
         ("LQR", lqr),
     ]
     print(f"flexarm {flexarm.__version__}, arm N = {N}, n = {arm.n}")
-    print(f"  {'law update':<34}{'µs/call':>10}{'min':>8}")
+    print(f"  {'law update':<34}{'µs/call':>10}{'CPU min':>9}")
     for label, c in laws:
         s = np.asarray(c.init_state(0.0, q, qd, None), dtype=float)
         us, lo = per_call(law_loop, c.data, arm.data, q, qd, yr, ydr, yddr, s)
-        print(f"  {label:<34}{us:10.2f}{lo:8.2f}")
+        print(f"  {label:<34}{us:10.2f}{lo:9.2f}")
     from flexarm.sim.disturbance import SinusoidalDisturbance
 
     dd = (s1.disturbance or SinusoidalDisturbance.none()).data(arm.n)
     kdel = np.zeros((arm.n, N - arm.n))
     us, lo = per_call(rhs_loop, arm.data, dd, x, np.zeros(arm.n), kdel)
-    print(f"  {'plant RHS _loop._rhs (1 of 4/step)':<34}{us:10.2f}{lo:8.2f}")
+    print(f"  {'plant RHS _loop._rhs (1 of 4/step)':<34}{us:10.2f}{lo:9.2f}")
 
     T = cfg1["sim"]["t_final"]
     print(f"\n  feasible-case1, T = {T:g} s, dt = {dt:g} s")
-    print(
-        f"  {'closed loop (simulate)':<34}{'wall (s)':>10}{'min':>8}{'µs/sample':>11}{'runs/s':>9}"
-    )
+    hdr = f"{'wall (s)':>10}{'µs/sample':>11}{'runs/s':>8}{'CPU min (s)':>13}{'runs/s':>8}"
+    print(f"  {'closed loop (simulate)':<34}{hdr}")
     for nm, c in s1.controllers.items():
         K = round(T / c.sample_period)
 
@@ -127,14 +133,15 @@ def main(argv=None) -> int:
             return simulate(arm, c, s1.reference, t_final=T, dt=dt, disturbance=s1.disturbance)
 
         run()
-        ts = []
+        ts, cs = [], []
         for _ in range(max(1, args.runs)):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             res = run()
+            cs.append(time.thread_time() - c0)
             ts.append(time.perf_counter() - t0)
-        w = statistics.median(ts)
+        w, c = statistics.median(ts), min(cs)
         label = f"{nm} ({res.status})"
-        print(f"  {label:<34}{w:10.4f}{min(ts):8.4f}{w / K * 1e6:11.2f}{1 / w:9.1f}")
+        print(f"  {label:<34}{w:10.4f}{w / K * 1e6:11.2f}{1 / w:8.1f}{c:13.4f}{1 / c:8.1f}")
     return 0
 
 
