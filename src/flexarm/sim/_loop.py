@@ -19,7 +19,7 @@ from numba import njit
 
 from .. import status as st
 from ..control._registry import is_cacheable, law_init, law_truth, law_update
-from ..control.reference import ref_eval
+from ..control.reference import ref_eval, ref_eval_into
 from ..model import _kernels as kn
 from .disturbance import dist_eval
 
@@ -71,18 +71,20 @@ def rk4_rest(ad, dd, x, t, h, u_hold, kdel, kdeld, cont, k1, ok1):
     Returns (x_next, status): OK, or the status of the first failing stage.
     """
     m = x.shape[0]
-    xs = np.empty(m)
-    acc = k1.copy()
     if not ok1:
         return x.copy(), _stage_status(x)
+    xs = np.empty(m)
     for i in range(m):
         xs[i] = x[i] + 0.5 * h * k1[i]
     k2, ok2 = _rhs(ad, dd, xs, t + 0.5 * h, u_hold, kdel, kdeld, cont)
     if not ok2:
         return xs, _stage_status(xs)
+    # the stage sum k1 + 2 k2 + 2 k3 is accumulated in k2's array (ours: _rhs returns a
+    # new one), in the same order as in a separate buffer
+    acc = k2
     for i in range(m):
         xs[i] = x[i] + 0.5 * h * k2[i]
-        acc[i] += 2.0 * k2[i]
+        acc[i] = k1[i] + 2.0 * k2[i]
     k3, ok3 = _rhs(ad, dd, xs, t + 0.5 * h, u_hold, kdel, kdeld, cont)
     if not ok3:
         return xs, _stage_status(xs)
@@ -188,16 +190,25 @@ def run_samples(
     k_last = k_end if final else k_end - 1
     t_fail = np.nan
     x_fail = x.copy()
+    # per-sample inputs of the law, refilled in place (the law is pure: it keeps no
+    # reference to them and returns new arrays)
+    n = ad.n
+    q = np.empty(N)
+    qd = np.empty(N)
+    R = np.empty((3, n))
+    yr, ydr, yddr = R[0], R[1], R[2]
     for k in range(k0, k_end + 1):
         if k == k_end and not final:
             break
         t = k * Ts
-        q = x[:N].copy()
-        qd = x[N:].copy()
-        yr, ydr, yddr = ref_eval(rd, k, t)
+        for i in range(N):
+            q[i] = x[i]
+            qd[i] = x[N + i]
+        ref_eval_into(rd, k, t, R)
         X[k] = x
-        fd = dist_eval(dd, t)
-        FD[k] = fd
+        fdv = dd.offset + dd.amplitude * np.sin(dd.omega * t + dd.phase)  # dist_eval
+        for i in range(n):
+            FD[k, i] = dd.mask[i] * fdv
         if not _finite3(yr, ydr, yddr):
             status = st.REFERENCE_NONFINITE
             k_last = k
