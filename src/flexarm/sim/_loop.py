@@ -34,7 +34,11 @@ def _rhs(ad, dd, x, t, u_hold, kdel, kdeld, cont):
     q = x[:N]
     qd = x[N:]
     fd = dd.offset + dd.amplitude * np.sin(dd.omega * t + dd.phase)  # dist_eval, inline
-    tau = np.empty(n)
+    out = np.empty(2 * N)
+    fast = ad.fast and ad.gravity == 0.0
+    # one allocation for the torque and the kernel's workspace (disjoint slices)
+    buf = np.empty(n + (kn.fd_workspace_size(N, ad.ang.shape[0]) if fast else 0))
+    tau = buf[:n]
     for i in range(n):
         tau[i] = u_hold[i] + dd.mask[i] * fd
     if cont:
@@ -43,15 +47,14 @@ def _rhs(ad, dd, x, t, u_hold, kdel, kdeld, cont):
             for j in range(N - n):
                 acc += kdel[i, j] * q[n + j] + kdeld[i, j] * qd[n + j]
             tau[i] += acc
-    if ad.fast and ad.gravity == 0.0:
-        qdd, ok = kn.forward_dynamics_fast(
-            q, qd, tau, n, ad.ang, ad.coef, ad.nz_ij, ad.nz_v, ad.nz_blk, ad.K, ad.D
+    if fast:  # allocation-free kernel, q̈ written into out[N:]
+        ok = kn.forward_dynamics_fast_ws(
+            q, qd, tau, n, ad.ang, ad.lp_r, ad.lp_c, ad.K, ad.D, buf[n:], out[N:]
         )
     else:
         qdd, ok = kn.forward_dynamics(q, qd, tau, ad)
-    out = np.empty(2 * N)
+        out[N:] = qdd
     out[:N] = qd
-    out[N:] = qdd
     return out, ok
 
 
