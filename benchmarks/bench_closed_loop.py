@@ -2,7 +2,7 @@
 
 Run ``python benchmarks/bench_closed_loop.py`` (``--quick``: 1-s horizon for both).
 
-Configuration (spec §4 "feasible", case 2): paper arm, 2 x 2 modes, ζ = 0.02; backstepping
+Configuration (docs/reproduction.md, "feasible" case 2): paper arm, 2 x 2 modes, ζ = 0.02; backstepping
 with disturbance observer (eqs. 39–42), B = M11(q)⁻¹, Ts = 1 ms, k1 = k2 = diag(2, 2),
 k_d2 = diag(5, 5), α = [0.9, 0.81], printed u_in gains (sampled), y_r = −0.1 cos 2πt,
 f_d = 0.5 + 0.5 sin t on both joints, T = 10 s.

@@ -6,7 +6,7 @@ run the baseline with RK45 and with DOP853 and compare them).  It
 1. checks the numpy model (M, S, q̈) against flexarm's ``FlexibleArm.mass_matrix``,
    ``bias_forces``, ``forward_dynamics`` at random states (relative error <= 1e-10
    required; paper arm with first-order and full inertia, 3 links x 3 modes, rigid),
-2. runs spec §4's "feasible-case2" closed loop (backstepping + disturbance observer,
+2. runs the "feasible-case2" (docs/reproduction.md) closed loop (backstepping + disturbance observer,
    B = M11(q)⁻¹, Ts = 1 ms, amplitude 0.1 rad, f_d = 0.5 + 0.5 sin t, ζ = 0.02, T = 10 s)
    with a plain ``scipy.integrate.solve_ivp`` restarted at every sample (zero-order hold),
 3. runs flexarm's own compiled loop on the same configuration and prints the timings,
@@ -52,7 +52,7 @@ from scipy.integrate import solve_ivp
 CS_H = 1e-30  # complex-step size
 
 # ----------------------------------------------------------------------------------
-# feasible-case2 configuration (spec §3/§4), written out here rather than read from
+# feasible-case2 configuration (docs/model.md §8, §10/§4), written out here rather than read from
 # flexarm's controller so that the baseline is an independent implementation.
 TS = 1e-3
 ALPHA = np.array([0.9, 0.81])

@@ -1,4 +1,4 @@
-"""Named tolerances of the physics tests, each with the reason for its size (style guide L10).
+"""Named tolerances of the physics tests, each with the reason for its size (style docs/verification.md L10).
 
 All relative unless the name says otherwise.  EPS = 2.2e-16.  The model evaluates M, S and G
 in O(N²)–O(N³) floating-point operations on numbers of similar size, so round-off on them is
@@ -51,7 +51,7 @@ DS_FREQUENCY_HZ = 0.005 + 1e-9
 DS_SHAPE = 0.0005 + 1e-9
 
 # --- rigid limit ---------------------------------------------------------------------------
-#: m = 0 against the textbook closed form (spec §1, guide L1.6): round-off only.
+#: m = 0 against the textbook closed form (docs/model.md §2–4, docs/verification.md L1.6): round-off only.
 RIGID = 1e-12
 
 # --- Euler-Bernoulli -----------------------------------------------------------------------
@@ -60,9 +60,9 @@ EB_TABLE_ABS = 5e-6 + 1e-12
 #: frequency_roots (brentq, xtol 1e-15) vs 30-digit mpmath roots of the boundary matrix.
 EB_ROOT = 1e-12
 #: Exact clamped-mass modes of a single locked link: frequencies exact up to quadrature
-#: and eigensolver round-off (guide L2.8: 1e-8).
+#: and eigensolver round-off (docs/verification.md L2.8: 1e-8).
 EB_EXACT_MODES = 1e-8
-#: Published 5-digit static modal-sum ratios 0.97069 ... 0.99938 (guide L2.9: 1e-5).
+#: Published 5-digit static modal-sum ratios 0.97069 ... 0.99938 (docs/verification.md L2.9: 1e-5).
 STATIC_RATIO_ABS = 1e-5
 #: Dimensional scaling (L → 2L, EI → 4EI, ρ → 4ρ) leaves βl unchanged: round-off only.
 SCALING = 1e-12
@@ -95,7 +95,7 @@ HUB_LIMIT = 1e-3
 STATIC_EI_LIMIT = 1e-3
 
 # --- independent models ---------------------------------------------------------------------
-#: sympy vs kernels (guide L2.10: 1e-10); both evaluate the same closed form in different
+#: sympy vs kernels (docs/verification.md L2.10: 1e-10); both evaluate the same closed form in different
 #: orders of operations, so the expected difference is ~1e-14.
 SYMPY = 1e-10
 #: FE (Hermite cubics, 24 and 48 elements per link, Richardson-extrapolated, error ∝ h⁴)

@@ -1,4 +1,4 @@
-"""The `flexarm` command line, end to end in tmp_path (guide L6.28, §3.9 rows 42–44).
+"""The `flexarm` command line, end to end in tmp_path (docs/verification.md L6.28, §3.9 rows 42–44).
 
 Usage errors exit 2 with a message and no traceback; failures exit 1.  argparse's own
 errors and --help leave through SystemExit, so ``cli`` below accepts both forms.

@@ -1,4 +1,4 @@
-"""Composite-learning weight convergence in a realisable case (eqs. 22–28; guide L5.22).
+"""Composite-learning weight convergence in a realisable case (eqs. 22–28; docs/verification.md L5.22).
 
 Synthetic plant, 1 output: ẏ = x2, ẋ2 = ω*ᵀϑ(y, x2) + B u, with B = 1/J from a rigid
 1-link arm (so the controller's B is exact) and ω* drawn once from a seeded generator.
@@ -102,7 +102,7 @@ def test_composite_weights_converge(runs, figures):
     c = runs["composite"]
     figures.record("RBF weight-error ratio, composite (T=20 s)", c["ratio"])
     figures.record("RBF weight-error ratio, composite (T=10 s)", c["ratio_half"])
-    assert c["ratio"] <= 1e-3  # guide L5.22 target; measured ~1e-9
+    assert c["ratio"] <= 1e-3  # docs/verification.md L5.22 target; measured ~1e-9
     assert c["ratio"] < c["ratio_half"] < 1.0
     # the prediction error and the tracking error go to 0 with the weights
     assert np.abs(c["zn"][-200:]).max() <= 1e-6 * np.abs(c["zn"]).max()

@@ -1,4 +1,4 @@
-"""Built-in controllers with hand-made inputs (guide L5.21, L5.24; spec §3).
+"""Built-in controllers with hand-made inputs (docs/verification.md L5.21, L5.24; docs/model.md §8, §10).
 
 Every check here calls ``update`` directly: no simulator, no integrator.  The law is
 recomputed independently in numpy (``reference_law``) from the spec's equations, with B
@@ -54,7 +54,7 @@ def literal_case1(arm, **kw):
 
 # --------------------------------------------------------------- reference law
 def output_matrix(arm, alpha):
-    """C_i = (α_i / l_i) [φ_i1(l_i) ... φ_im(l_i)] (spec §2), built from the mode tip values."""
+    """C_i = (α_i / l_i) [φ_i1(l_i) ... φ_im(l_i)] (docs/model.md §5), built from the mode tip values."""
     n, N = arm.n, arm.N
     C = np.zeros((n, N - n))
     col = 0
@@ -93,7 +93,7 @@ def held_scalar(a, Ts):
 
 
 def reference_law(ctrl: BuiltinController, arm, q, qd, ref, s):
-    """Independent evaluation of spec §3 (eqs. 12–13, 14–19, 22–28, 39–42)."""
+    """Independent evaluation of docs/model.md §8, §10 (eqs. 12–13, 14–19, 22–28, 39–42)."""
     n, _N = arm.n, arm.N
     Ts = ctrl.sample_period
     yr, ydr, yddr = (np.asarray(r, float) for r in ref)

@@ -1,4 +1,4 @@
-"""Disturbance observer (eqs. 39–42; guide L5.23) with hand-made sequences.
+"""Disturbance observer (eqs. 39–42; docs/verification.md L5.23) with hand-made sequences.
 
 Setting in which the estimation error is exactly geometric.  The observer's D̂ = Ẑ + k_d2 e2
 with Ẑ advanced once per sample.  Feed it samples of a "plant" ẋ2 = B u_ex + D with the

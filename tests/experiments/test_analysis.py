@@ -1,4 +1,4 @@
-"""Linearised sampled-data analysis (spec §4: why the literal loops diverge, in numbers)."""
+"""Linearised sampled-data analysis (docs/reproduction.md, Findings: why the literal loops diverge, in numbers)."""
 
 from __future__ import annotations
 
@@ -31,7 +31,7 @@ def test_paper_case2_sampled_loop_is_unstable(analyses, figures):
         np.testing.assert_array_equal(la.theta2, GRID)
         figures.record(f"spectral radius paper-case2/{run} (3-point theta2 grid)", la.worst["rho"])
         assert np.all(la.rho > 1.0), run
-        # also with A known exactly: spec §4 (c)
+        # also with A known exactly: docs/reproduction.md, Findings
         assert np.all(la.rho_ideal > 1.0), run
         # and in continuous time the printed design is unstable too
         assert la.worst["max_re_ct"] > 0

@@ -1,4 +1,4 @@
-"""Run metrics and the report's verdicts, on hand-made results (spec §3 metrics)."""
+"""Run metrics and the report's verdicts, on hand-made results (docs/model.md §8, §10 metrics)."""
 
 from __future__ import annotations
 

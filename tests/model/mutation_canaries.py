@@ -1,4 +1,4 @@
-"""Mutation canaries for the model tests (verification guide L7.30); a script, not a test.
+"""Mutation canaries for the model tests (docs/verification.md L7.30); a script, not a test.
 
     python tests/model/mutation_canaries.py [NAME ...]
 

@@ -27,7 +27,7 @@ from reference.arms import general_arm, general_params
 import flexarm
 from flexarm.model import frequency_roots, link_modes
 
-TABLE = {  # verification guide L2.8: (μ, j) -> β_1 l, β_2 l, β_3 l
+TABLE = {  # docs/verification.md L2.8: (μ, j) -> β_1 l, β_2 l, β_3 l
     (0.0, 0.0): (1.87510, 4.69409, 7.85476),
     (0.5, 0.0): (1.41996, 4.11113, 7.19034),
     (1.0, 0.0): (1.24792, 4.03114, 7.13413),

@@ -46,7 +46,7 @@ IDS = [label for label, _ in LINK_MODES]
 
 @pytest.mark.parametrize(("label", "md"), LINK_MODES, ids=IDS)
 def test_modes_normalised_and_orthogonal_in_tip_mass_inner_product(label, md):
-    """∫ρφ_jφ_k + M_tip φ_j(l)φ_k(l) + J_tip φ_j'(l)φ_k'(l) = m_link δ_jk (spec §1)."""
+    """∫ρφ_jφ_k + M_tip φ_j(l)φ_k(l) + J_tip φ_j'(l)φ_k'(l) = m_link δ_jk (docs/model.md §2–4)."""
     x, w = composite_gauss(md.length)
     phi = md.shapes(x)
     e, g = md.shapes(md.length)[:, 0], md.shapes(md.length, 1)[:, 0]
@@ -121,7 +121,7 @@ def test_clamped_free_tip_value_is_two():
 
 
 def test_tip_loads_follow_spec_table():
-    """M_tip and J_tip of spec §1: for 2 links J_tip = J_h2 + ρ_2 l_2³/3 + J_p + m_p l_2²."""
+    """M_tip and J_tip of docs/model.md §2–4: for 2 links J_tip = J_h2 + ρ_2 l_2³/3 + J_p + m_p l_2²."""
     two = general_params(2, 2)
     (m1, j1), (m2, j2) = tip_loads(two)
     l2, rho2 = LENGTH[1], RHO[1]

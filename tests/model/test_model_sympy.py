@@ -1,6 +1,6 @@
 """L2.10: flexarm against an independent symbolic model (tests/reference/sympy_model.py).
 
-The sympy model derives M from the positions along the deflected links (spec §1 kinematics),
+The sympy model derives M from the positions along the deflected links (docs/model.md §2–4 kinematics),
 the Coriolis/centrifugal vector from the Euler-Lagrange equations of that M, and the gravity
 potential; "first_order" truncates M's and U's Taylor series in δ after the linear term.  It
 gets only numbers from flexarm: lengths, densities, hubs, payload and the modal data
@@ -90,7 +90,7 @@ def test_against_sympy_model(n, m, inertia, sympy_arms, rng, figures):
 
 
 def test_sympy_model_is_independent_of_flexarm():
-    """Tautology guard (guide L7.32): the reference imports neither flexarm nor its kernels."""
+    """Tautology guard (docs/verification.md L7.32): the reference imports neither flexarm nor its kernels."""
     tree = ast.parse(inspect.getsource(sm))
     imported = set()
     for node in ast.walk(tree):

@@ -1,4 +1,4 @@
-"""L0: bad inputs of the model layer (verification guide §3.9, rows 1-14 and 25).
+"""L0: bad inputs of the model layer (docs/verification.md §3.9, rows 1-14 and 25).
 
 One test per row; each message must name the parameter, the constraint and the unit.
 ValueError for bad values (flexarm's ParameterError/DimensionError subclass it), TypeError

@@ -1,4 +1,4 @@
-"""General (non-degenerate) test arms and random states (verification guide §3).
+"""General (non-degenerate) test arms and random states (docs/verification.md).
 
 Per-link values differ from link to link (index mix-ups then change results), none is 0 or 1,
 hubs and payload are non-zero.  Link 1 is the guide's L = 0.7 m, ρ = 0.42 kg/m,
@@ -98,7 +98,7 @@ def random_state(
 
 
 def assert_not_degenerate(params) -> None:
-    """Reject parameter sets with all-zero or all-one physical values (guide L7.31)."""
+    """Reject parameter sets with all-zero or all-one physical values (docs/verification.md L7.31)."""
     vals = [params.payload_mass, params.payload_inertia]
     for lk in params.links:
         vals += [lk.length, lk.rho, lk.EI, lk.hub_inertia]

@@ -1,4 +1,4 @@
-"""Property tests of parameter validation (issue 9; guide L0/L1.1), with Hypothesis.
+"""Property tests of parameter validation (issue 9; docs/verification.md L0/L1.1), with Hypothesis.
 
 - Valid parameters drawn within the documented ranges build an arm (the only warning
   allowed is the one about a nearly massless link, which a light link carrying a heavy

@@ -1,5 +1,5 @@
 """Divergence handling, controller faults, and agreement of the simulator's code paths
-(guide L4.20, L5.24; spec §4)."""
+(docs/verification.md L4.20, L5.24; docs/reproduction.md, Findings)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Sampled-data semantics of `simulate` (guide L4.17–18).
+"""Sampled-data semantics of `simulate` (docs/verification.md L4.17–18).
 
 Plant: a rigid 1-link arm (n_modes = 0), exactly J θ̈ + d θ̇ = u (+ f_d): linear, so under
 the joint PD (u_k = kp(y_r,k − θ_k) + kd(ẏ_r,k − θ̇_k), held) the closed loop is exactly

@@ -174,7 +174,9 @@ def _toml(d: dict) -> str:
 def test_invalid_and_diverged_samples_are_recorded_and_the_sweep_completes(tmp_path):
     spec = small_spec(
         samples=8,
-        grid={"sim.sample_period": [0.001, 0.01]},  # 10 ms: the loop diverges (spec §4)
+        grid={
+            "sim.sample_period": [0.001, 0.01]
+        },  # 10 ms: the loop diverges (docs/reproduction.md, Findings)
         random={"arm.flexural_rigidity": {"normal": [3.0, 4.0]}},  # EI <= 0 in some draws
     )
     spec["set"] = {"sim.t_final": 1.0, "sim.dt": 0.001}

@@ -1,7 +1,7 @@
 """The paper's controllers and a baseline, as :class:`BuiltinController` instances.
 
 One compiled law (:mod:`flexarm.control._law`) configured by frozen options; every open
-choice of spec §3 is a named, validated option:
+choice of docs/model.md §8, §10 is a named, validated option:
 
 ========================  =====================================================
 option                    values
@@ -113,7 +113,7 @@ class BuiltinController(CompiledController):
     Parameters
     ----------
     arm : FlexibleArm
-        The model used for B (treated as known, spec §3).
+        The model used for B (treated as known, docs/model.md §8, §10).
     sample_period : float
         Ts (s).
     alpha : sequence of float

@@ -1,4 +1,4 @@
-"""Metrics of a run (pure functions of a SimulationResult; spec §3)."""
+"""Metrics of a run (pure functions of a SimulationResult; docs/model.md §8, §10)."""
 
 from __future__ import annotations
 

@@ -1,8 +1,8 @@
 """Scenarios: validated TOML files describing one of the paper's two comparisons.
 
 A scenario is data (Drake-style): every number has a unit and a source, every open
-choice of spec §3 is a named field.  ``SCHEMA`` holds the defaults (the paper's printed
-values, spec §3); a file states what it changes.  Unknown keys are errors that name the
+choice of docs/model.md §8, §10 is a named field.  ``SCHEMA`` holds the defaults (the paper's printed
+values, docs/model.md §8, §10); a file states what it changes.  Unknown keys are errors that name the
 nearest valid key.
 """
 
@@ -26,7 +26,7 @@ from ..errors import ParameterError
 
 TWO_PI_INV = 1.0 / (2.0 * math.pi)
 
-#: Every key with its default (paper §6 / spec §3) and, in comments, its unit.
+#: Every key with its default (paper §6 / docs/model.md §8, §10) and, in comments, its unit.
 SCHEMA: dict[str, Any] = {
     "name": "",
     "title": "",
@@ -42,7 +42,7 @@ SCHEMA: dict[str, Any] = {
     "arm": {
         "preset": "paper",  # paper | deluca_siciliano
         "n_modes": 2,  # modes per link (paper: k_delta is 2x4); or a list, one per link
-        "damping_ratio": 0.0,  # modal damping ratio zeta (spec §1: 0 and 0.02); or per link
+        "damping_ratio": 0.0,  # modal damping ratio zeta (docs/model.md §2–4: 0 and 0.02); or per link
         "inertia": "first_order",  # first_order (ref. [24]) | full
         "gravity": 0.0,  # m/s^2; the paper's arm is horizontal
         # The preset's own values unless set (None = keep the preset's value).  Per-link
@@ -72,7 +72,10 @@ SCHEMA: dict[str, Any] = {
         "offset": 0.5,
         "amplitude": 0.5,
         "omega": 1.0,  # rad/s
-        "joints": [1, 2],  # which joints f_d acts on (printed as a scalar; spec §3: both)
+        "joints": [
+            1,
+            2,
+        ],  # which joints f_d acts on (printed as a scalar; docs/model.md §8, §10: both)
     },
     "controller": {
         "law": "paper",  # paper: the case's two runs | lqr: the same plus a discrete LQR baseline

@@ -57,7 +57,7 @@ class FlexibleArmEnv(gymnasium.Env):
     disturbance : SinusoidalDisturbance, dict of its fields, "paper" or None
         Joint disturbance torque f_d(t) (eq. 1).
     reference : SinusoidalReference or dict(amplitude=A rad, frequency=f Hz), tracking only
-        Default ``A = 0.1 rad, f = 1 Hz`` (spec §4's feasible case-2 reference).
+        Default ``A = 0.1 rad, f = 1 Hz`` (the feasible (docs/reproduction.md) case-2 reference).
     target : float or (n,), regulation only
         Fixed target joint angles (rad); default drawn each reset from
         ``U(-target_range, target_range)`` per joint.

@@ -7,7 +7,7 @@ centrifugal) terms and the gravity forces are obtained *exactly* by complex-step
 differentiation of the same mass matrix and potential (no truncation error, no
 subtraction; h = 1e-30).
 
-Kinematics (spec §1).  Link i has absolute root angle
+Kinematics (docs/model.md §2–4).  Link i has absolute root angle
 ``ϕ_i = θ_1 + ... + θ_i + Σ_{k<i} φ_k'(l_k)ᵀ δ_k`` (linear in q, gradient ``a_i``).  The
 velocity of the point at abscissa x of link i, written in link i's root frame, is
 ``Σ_a b_a(x) X_a q̇`` with the basis ``b(x) = [1, x, φ_i1(x), ..., φ_im(x)]`` and

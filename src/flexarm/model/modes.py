@@ -1,4 +1,4 @@
-"""Clamped-mass assumed modes of each link (spec §1, De Luca & Siciliano 1991).
+"""Clamped-mass assumed modes of each link (docs/model.md §2–4, De Luca & Siciliano 1991).
 
 Each link is an Euler-Bernoulli beam ``EI φ'''' = ρ ω² φ`` clamped at its joint
 (φ(0) = φ'(0) = 0) and loaded at its tip by everything beyond it, lumped as a mass
@@ -73,7 +73,7 @@ def frequency_function(lam: float, mu: float, j: float) -> float:
 
     ``λ = βl``, ``mu = M_tip/(ρl)``, ``j = J_tip/(ρl³)``.  Zero exactly at the roots of
     1 + cos λ cosh λ + μλ(cos λ sinh λ − sin λ cosh λ) − jλ³(cos λ sinh λ + sin λ cosh λ)
-    + μjλ⁴(1 − cos λ cosh λ) (see the verification guide, L2 test 8).
+    + μjλ⁴(1 − cos λ cosh λ) (see the docs/verification.md L2 test 8).
     """
     c, s = np.cos(lam), np.sin(lam)
     sech = 1.0 / np.cosh(lam)
@@ -307,7 +307,7 @@ def link_modes(
 
 
 def tip_loads(params: ArmParams) -> list[tuple[float, float]]:
-    """(M_tip, J_tip) of every link, as spec §1 defines them (straight configuration).
+    """(M_tip, J_tip) of every link, as docs/model.md §2–4 defines them (straight configuration).
 
     For link i < n: the hub mass of joint i+1, the links, hubs and payload beyond; J_tip is
     the inertia of everything beyond about joint i+1 (no first-moment term).  For the last

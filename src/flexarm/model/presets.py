@@ -6,7 +6,7 @@ from .params import ArmParams, LinkParams
 
 
 def paper_arm(n_modes: int = 2, damping_ratio: float = 0.0, gravity: float = 0.0) -> ArmParams:
-    """The paper's 2-link arm (Xu et al. §6, spec §1 table).
+    """The paper's 2-link arm (Xu et al. §6, docs/model.md §2–4 table).
 
     l = 0.5 m and link mass 0.5 kg (so ρ = 1 kg/m) and EI = 10 N m² for both links
     (paper §6); J_h1 = J_h2 = 0.1 kg m², m_h2 = 1 kg, m_p = 0.1 kg, J_p = 0.0005 kg m²
