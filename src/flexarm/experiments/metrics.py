@@ -52,15 +52,7 @@ def compare(a: dict, b: dict, late: bool = True) -> dict:
 
 def tip_deflection(res: SimulationResult) -> list[float] | None:
     """max_t |w_i(l_i, t)| = |Σ_j φ_ij(l_i) δ_ij| per link (m), from the result's metadata."""
-    vals = res.metadata.get("tip_shape_values")
-    if vals is None or not res.q.shape[0]:
+    w = res.tip_deflection
+    if w is None or not w.shape[0]:
         return None
-    n = res.n
-    out = []
-    col = n
-    for e in vals:
-        m = len(e)
-        w = res.q[:, col : col + m] @ np.asarray(e, dtype=float) if m else np.zeros(res.q.shape[0])
-        out.append(float(np.abs(w).max()))
-        col += m
-    return out
+    return np.abs(w).max(axis=0).tolist()

@@ -62,15 +62,8 @@ def summarize(res: SimulationResult, window: tuple[float, float] | None = None) 
     rms = np.sqrt(np.mean(e**2, axis=0)) if e.shape[0] else nan
     mx = np.abs(e).max(axis=0) if e.shape[0] else nan
     mu = np.abs(res.u[sel]).max(axis=0) if e.shape[0] else nan
-    vals = res.metadata.get("tip_shape_values") or [[] for _ in range(n)]
-    tips = np.full(n, np.nan)
-    col = n
-    for i, ev in enumerate(vals):
-        m = len(ev)
-        if e.shape[0]:
-            w = res.q[sel, col : col + m] @ np.asarray(ev, float) if m else np.zeros(e.shape[0])
-            tips[i] = float(np.abs(w).max())
-        col += m
+    w = res.tip_deflection
+    tips = np.abs(w[sel]).max(axis=0) if (w is not None and e.shape[0]) else np.full(n, np.nan)
     return RunSummary(
         name=str(res.metadata.get("run", res.metadata.get("controller_name", ""))),
         status=res.status,

@@ -229,6 +229,12 @@ class ClosedLoop:
                 f"must equal the controller's Ts ({Ts} s)"
             )
         self.reference = reference
+        # compiled form of a sinusoidal or tabulated reference, built once (not per step)
+        self._rd_fixed = (
+            reference.data()
+            if isinstance(reference, SinusoidalReference | TabulatedReference)
+            else None
+        )
         self.disturbance = disturbance or SinusoidalDisturbance.none()
         if not isinstance(self.disturbance, SinusoidalDisturbance):
             raise TypeError(
@@ -388,7 +394,7 @@ class ClosedLoop:
                     f"simulate: the tabulated reference has {ref.n_samples} rows; this run needs "
                     f"{rows} (t up to {(rows - 1) * self.Ts:g} s)"
                 )
-            return ref.data()
+            return self._rd_fixed
         n = self.arm.n
         if self._tab is None or rows > self._tab.shape[0]:
             cap = max(rows, 2 * (0 if self._tab is None else self._tab.shape[0]))
@@ -611,7 +617,6 @@ class ClosedLoop:
                 del self._pydiag[key][k:]
             for key, val in (("u_ex", u_ex), ("u_in", u_in), *diag.items()):
                 rows = self._pydiag.setdefault(key, [])
-                del rows[k:]
                 rows.extend([np.zeros_like(np.atleast_1d(val))] * (k - len(rows)))
                 rows.append(np.atleast_1d(np.asarray(val, dtype=float)).copy())
             b["U"][k] = u

@@ -100,6 +100,23 @@ class SimulationResult:
         return self.y - self.y_ref
 
     @property
+    def tip_deflection(self) -> np.ndarray | None:
+        """w_i(l_i, t_k) = Σ_j φ_ij(l_i) δ_ij per link (m), shape (K, n); None without the
+        ``tip_shape_values`` metadata."""
+        vals = self.metadata.get("tip_shape_values")
+        if vals is None:
+            return None
+        n = self.n
+        out = np.zeros((self.q.shape[0], n))
+        col = n
+        for i, ev in enumerate(vals):
+            m = len(ev)
+            if m:
+                out[:, i] = self.q[:, col : col + m] @ np.asarray(ev, dtype=float)
+            col += m
+        return out
+
+    @property
     def y_r(self) -> np.ndarray:
         return self.y_ref
 
