@@ -284,6 +284,7 @@ def _joint_block_into(q, ad, out, o):
     n, N = ad.n, ad.N
     C = ad.coef
     ang = ad.ang
+    nz_blk = ad.nz_blk
     na = ang.shape[0]
     nb = 1 + 2 * na
     nk = C.shape[0] // nb
@@ -299,7 +300,7 @@ def _joint_block_into(q, ad, out, o):
             fb = np.cos(sa) if b % 2 == 1 else np.sin(sa)
         for k in range(nk):
             r = b * nk + k
-            if ad.nz_blk[r] == ad.nz_blk[r + 1]:
+            if nz_blk[r] == nz_blk[r + 1]:
                 continue
             w = fb if k == 0 else fb * q[n + k - 1]
             for i in range(n):
@@ -405,9 +406,9 @@ def update(cd, ad, q, qd, yr, ydr, yddr, s):
     u_ex = np.empty(n)
     u = np.empty(n)
     # work: y | ẏ | e1 | e2 | ẋ2d | v | k_d2 e2 | scratch (ẏ − ẏ_r, g, forcing + ẑ) |
-    # z or the forcing (2n) | ϑ (P)
-    w = np.empty(10 * n + P)
-    Y, YD, E1, E2, XD, V, KE, T, Z, TH = (
+    # z or the forcing (2n) | g (n)
+    w = np.empty(11 * n)
+    Y, YD, E1, E2, XD, V, KE, T, Z, G = (
         0,
         n,
         2 * n,
@@ -441,21 +442,47 @@ def update(cd, ad, q, qd, yr, ydr, yddr, s):
         for i in range(n):
             w[Z + i] = w[Y + i] if cd.nn_input == NNIN_Y else w[E1 + i]
             w[Z + n + i] = w[YD + i] if cd.nn_input == NNIN_Y else w[E2 + i]
-        # ϑ = rbf_eval(z) ; est = ω̂ᵀϑ with ω̂ = s[n : n + P n] row-major (P, n)
+            zn = w[YD + i] - s[i]  # ẏ − x̂2
+            w[G + i] = w[E2 + i] + cd.gamma_z * zn  # g = e2 + γ_z zn (eq. 28)
         din = centers.shape[1]
         for k in range(din):  # scale ⊙ z, once for all centres
             w[Z + k] = scale[k] * w[Z + k]
+        # One pass over the centres: ϑ_p = rbf(z), the estimate ω̂ᵀϑ, the column norms of
+        # ω̂ and the weight update (28) (or its exact rule), with ω̂ = s[n : n + P n]
+        # row-major (P, n).  Each sum is accumulated over p in order, so the values are
+        # those of the separate passes (ϑ, then ω̂ᵀϑ, ...), bitwise.
+        for j in range(n):
+            diag[EST + j] = 0.0
+            diag[NRM + j] = 0.0
+        inv_b2 = cd.inv_b2
+        if cd.adapt == ADAPT_EULER:
+            ca, cb, cc = 1.0, cd.Ts * cd.gamma, cd.xi  # wo + tg (ϑ g − ξ wo)
+            rule = 0
+        elif cd.gamma * cd.xi > 0.0:
+            aw = np.exp(-cd.gamma * cd.xi * cd.Ts)
+            ca, cb, cc = aw, (1.0 - aw) / cd.xi, 0.0  # aw wo + cw ϑ g
+            rule = 1
+        else:
+            ca, cb, cc = 1.0, cd.Ts * cd.gamma, 0.0  # wo + tg ϑ g
+            rule = 2
         for p in range(P):
             acc = 0.0
             for k in range(din):
                 dz = w[Z + k] - centers[p, k]
                 acc += dz * dz
-            w[TH + p] = np.exp(-acc * cd.inv_b2)
+            th = np.exp(-acc * inv_b2)
+            for j in range(n):
+                wo = s[n + p * n + j]
+                diag[EST + j] += wo * th
+                diag[NRM + j] += wo * wo
+                if rule == 0:
+                    s_new[n + p * n + j] = wo + cb * (th * w[G + j] - cc * wo)
+                elif rule == 1:
+                    s_new[n + p * n + j] = ca * wo + cb * (th * w[G + j])
+                else:
+                    s_new[n + p * n + j] = wo + cb * (th * w[G + j])
         for j in range(n):
-            acc = 0.0
-            for p in range(P):
-                acc += s[n + p * n + j] * w[TH + p]
-            diag[EST + j] = acc
+            diag[NRM + j] = np.sqrt(diag[NRM + j])
         for i in range(n):
             w[V + i] = w[V + i] - diag[EST + i]
     if cd.use_dob:
@@ -492,10 +519,9 @@ def update(cd, ad, q, qd, yr, ydr, yddr, s):
             acc += diag[B + i * n + j] * u_ex[j]
         u[i] = acc
     # adaptive laws (25), (28), (41)
-    if cd.use_nn:
+    if cd.use_nn:  # x̂2 of the serial-parallel model (25)
         for j in range(n):
             zn = w[YD + j] - s[j]  # ẏ − x̂2
-            w[T + j] = w[E2 + j] + cd.gamma_z * zn  # g = e2 + γ_z zn
             if cd.adapt == ADAPT_EULER:
                 s_new[j] = s[j] + cd.Ts * (diag[EST + j] + u[j] + cd.beta * zn)
             else:
@@ -503,33 +529,6 @@ def update(cd, ad, q, qd, yr, ydr, yddr, s):
                 s_new[j] = a * s[j] + (1.0 - a) / cd.beta * (
                     diag[EST + j] + u[j] + cd.beta * w[YD + j]
                 )
-        # one pass over ω̂ (element by element, the same operations as the matrix form)
-        if cd.adapt == ADAPT_EULER:
-            tg = cd.Ts * cd.gamma
-            for p in range(P):
-                for j in range(n):
-                    wo = s[n + p * n + j]
-                    s_new[n + p * n + j] = wo + tg * (w[TH + p] * w[T + j] - cd.xi * wo)
-        else:
-            gx = cd.gamma * cd.xi
-            if gx > 0.0:
-                aw = np.exp(-gx * cd.Ts)
-                cw = (1.0 - aw) / cd.xi
-                for p in range(P):
-                    for j in range(n):
-                        wo = s[n + p * n + j]
-                        s_new[n + p * n + j] = aw * wo + cw * (w[TH + p] * w[T + j])
-            else:
-                tg = cd.Ts * cd.gamma
-                for p in range(P):
-                    for j in range(n):
-                        s_new[n + p * n + j] = s[n + p * n + j] + tg * (w[TH + p] * w[T + j])
-        for j in range(n):
-            acc = 0.0
-            for p in range(P):
-                wo = s[n + p * n + j]
-                acc += wo * wo
-            diag[NRM + j] = np.sqrt(acc)
     if cd.use_dob:
         zo = n + P * n
         for i in range(n):  # forcing = B u_ex + k_d2 e2 − ẋ2d, kept in the scratch Z

@@ -132,13 +132,22 @@ def law_truth(cd, qdd, u_ex, diag):  # pragma: no cover - see law_init
     raise NotImplementedError
 
 
+def _body(f, wrapper):
+    """The overload's implementation: the law's own Python function when it is a numba
+    dispatcher (its body is compiled into the caller; a wrapper that calls the dispatcher
+    costs a call with every array of ``cd`` and ``ad`` reference-counted, ~0.3 µs a
+    sample), else ``wrapper`` calling ``f``."""
+    py = getattr(f, "py_func", None)
+    return py if py is not None else wrapper
+
+
 @overload(law_init)
 def _ov_init(cd, q, qd):
     impl = _impl_for(cd)
     if impl is None:
         return None
     f = impl.init
-    return lambda cd, q, qd: f(cd, q, qd)
+    return _body(f, lambda cd, q, qd: f(cd, q, qd))
 
 
 @overload(law_update)
@@ -147,7 +156,7 @@ def _ov_update(cd, ad, q, qd, yr, ydr, yddr, s):
     if impl is None:
         return None
     f = impl.update
-    return lambda cd, ad, q, qd, yr, ydr, yddr, s: f(cd, ad, q, qd, yr, ydr, yddr, s)
+    return _body(f, lambda cd, ad, q, qd, yr, ydr, yddr, s: f(cd, ad, q, qd, yr, ydr, yddr, s))
 
 
 @overload(law_truth)
@@ -156,7 +165,7 @@ def _ov_truth(cd, qdd, u_ex, diag):
     if impl is None:
         return None
     f = impl.truth
-    return lambda cd, qdd, u_ex, diag: f(cd, qdd, u_ex, diag)
+    return _body(f, lambda cd, qdd, u_ex, diag: f(cd, qdd, u_ex, diag))
 
 
 def _py_init(cd, q, qd):

@@ -661,14 +661,16 @@ def forward_dynamics_fast_ws(q, qd, tau_joint, n, ang, lp_r, lp_c, K, D, ws, qdd
     kernel to round-off, not bitwise.  No heap allocation; ``error_model="numpy"`` (no
     division checks: every divisor is a positive Cholesky pivot).
     """
-    N = q.shape[0]
+    M, A, P, G, F, Fp, W, R = fd_split(ws, q.shape[0], ang.shape[0])
+    return fd_core(q, qd, tau_joint, n, ang, lp_r, lp_c, K, D, M, A, P, G, F, Fp, W, R, qdd)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def fd_split(ws, N, na):
+    """The parts of a :func:`forward_dynamics_fast_ws` workspace, as views of ``ws``:
+    (M, A, P, G, F, Fp, W, R); see :func:`fd_core`."""
     nl = N * (N + 1) // 2
-    na = ang.shape[0]
     nb = 1 + 2 * na
-    nk = N - n + 1
-    ok = True
-    # views of the workspace (indexing them from 0 lets LLVM drop the negative-index
-    # wraparound code, which otherwise turns simple loops into scatters)
     o = 0
     M = ws[o : o + nl]  # M, packed lower triangle (row i starts at i(i+1)/2)
     o += nl
@@ -685,6 +687,24 @@ def forward_dynamics_fast_ws(q, qd, tau_joint, n, ang, lp_r, lp_c, K, D, ws, qdd
     W = ws[o : o + nb]  # Σ_k δ̃_k q̇ᵀC_bk q̇
     o += nb
     R = ws[o : o + na]  # angle-sum rates
+    return M, A, P, G, F, Fp, W, R
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def fd_core(q, qd, tau_joint, n, ang, lp_r, lp_c, K, D, M, A, P, G, F, Fp, W, R, qdd):
+    """:func:`forward_dynamics_fast_ws` on a workspace already split by :func:`fd_split`.
+
+    It makes no array views (a view costs an atomic reference-count pair, and a loop that
+    makes them in every call spends a third of its time there): a loop splits its
+    workspace once and calls this.  Indexing the parts from 0 lets LLVM drop the
+    negative-index wraparound code, which otherwise turns simple loops into scatters.
+    """
+    N = q.shape[0]
+    nl = N * (N + 1) // 2
+    na = ang.shape[0]
+    nb = 1 + 2 * na
+    nk = N - n + 1
+    ok = True
     for i in range(nl):
         M[i] = 0.0
         A[i] = 0.0
@@ -715,10 +735,9 @@ def forward_dynamics_fast_ws(q, qd, tau_joint, n, ang, lp_r, lp_c, K, D, ws, qdd
         p += i + 1
     for t in range(lp_r.shape[0]):
         r = lp_r[t]
-        C = lp_c[t]
         if r == 0:  # the constant block: M only
             for p in range(nl):
-                M[p] += C[p]
+                M[p] += lp_c[t, p]
         else:
             b = r // nk
             k = r - b * nk
@@ -734,12 +753,12 @@ def forward_dynamics_fast_ws(q, qd, tau_joint, n, ang, lp_r, lp_c, K, D, ws, qdd
             wm = fb * dk
             tot = Fp[b] * srate * dk + fb * ddk
             for p in range(nl):
-                M[p] += wm * C[p]
+                M[p] += wm * lp_c[t, p]
             for p in range(nl):
-                A[p] += tot * C[p]
+                A[p] += tot * lp_c[t, p]
             w = 0.0  # q̇ᵀC_r q̇, summed in the packed order
             for p in range(nl):
-                w += C[p] * P[p]
+                w += lp_c[t, p] * P[p]
             W[b] += dk * w
             if k > 0:
                 G[n + k - 1] += fb * w

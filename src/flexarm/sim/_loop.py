@@ -18,6 +18,8 @@ import numpy as np
 from numba import njit
 
 from .. import status as st
+from .._nbutil import keep as _keep
+from .._nbutil import raw as _raw
 from ..control._registry import is_cacheable, law_init, law_truth, law_update
 from ..control.reference import ref_eval, ref_eval_into
 from ..model import _kernels as kn
@@ -26,36 +28,375 @@ from .disturbance import dist_eval
 OK = st.OK
 
 
-@njit(cache=True, nogil=True, inline="always")
-def _rhs(ad, dd, x, t, u_hold, kdel, kdeld, cont):
-    """ẋ = [q̇; q̈] with the held torque, the disturbance and (optionally) continuous u_in."""
+# Reference counting (see flexarm._nbutil): the sample loop works on views without a
+# reference count of buffers made once per call, and the fast arm's plant step
+# (_stage_fast, _interval_fast) takes only arrays, so that no atomic count is paid per
+# sample on the plant side.
+
+
+@njit(cache=True, nogil=True)
+def _rhs_into(ad, dd, ws, tau, x, t, u_hold, kdel, kdeld, cont, out):
+    """ẋ = [q̇; q̈] into ``out`` with the held torque, the disturbance and (optionally)
+    continuous u_in; returns ok (M positive definite).  ``ws``: a forward-dynamics
+    workspace (:func:`kn.fd_workspace`), ``tau`` (n,) scratch."""
     N = ad.N
     n = ad.n
-    q = x[:N]
-    qd = x[N:]
     fd = dd.offset + dd.amplitude * np.sin(dd.omega * t + dd.phase)  # dist_eval, inline
-    out = np.empty(2 * N)
-    fast = ad.fast and ad.gravity == 0.0
-    # one allocation for the torque and the kernel's workspace (disjoint slices)
-    buf = np.empty(n + (kn.fd_workspace_size(N, ad.ang.shape[0]) if fast else 0))
-    tau = buf[:n]
+    mask = dd.mask
     for i in range(n):
-        tau[i] = u_hold[i] + dd.mask[i] * fd
+        tau[i] = u_hold[i] + mask[i] * fd
     if cont:
         for i in range(n):
             acc = 0.0
             for j in range(N - n):
-                acc += kdel[i, j] * q[n + j] + kdeld[i, j] * qd[n + j]
+                acc += kdel[i, j] * x[n + j] + kdeld[i, j] * x[N + n + j]
             tau[i] += acc
-    if fast:  # allocation-free kernel, q̈ written into out[N:]
+    q = x[:N]
+    qd = x[N:]
+    if ad.fast and ad.gravity == 0.0:  # allocation-free kernel, q̈ written into out[N:]
         ok = kn.forward_dynamics_fast_ws(
-            q, qd, tau, n, ad.ang, ad.lp_r, ad.lp_c, ad.K, ad.D, buf[n:], out[N:]
+            q, qd, tau, n, ad.ang, ad.lp_r, ad.lp_c, ad.K, ad.D, ws, out[N:]
         )
     else:
         qdd, ok = kn.forward_dynamics(q, qd, tau, ad)
-        out[N:] = qdd
-    out[:N] = qd
+        for i in range(N):
+            out[N + i] = qdd[i]
+    for i in range(N):
+        out[i] = x[N + i]
+    return ok
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _workspace(ad):
+    """Scratch of one loop: the kernel workspace, τ, and seven state-sized rows
+    (k1, k2, k3, k4, the stage state, the stage sum, the next state)."""
+    N = ad.N
+    return np.empty(kn.fd_workspace_size(N, ad.ang.shape[0])), np.empty(ad.n), np.empty((7, 2 * N))
+
+
+@njit(cache=True, nogil=True)
+def _rhs(ad, dd, x, t, u_hold, kdel, kdeld, cont):
+    """ẋ = [q̇; q̈] as a new array, and ok (for the Python paths; the loop uses :func:`_rhs_into`)."""
+    ws, tau, _rows = _workspace(ad)
+    out = np.empty(x.shape[0])
+    ok = _rhs_into(ad, dd, ws, tau, x, t, u_hold, kdel, kdeld, cont, out)
     return out, ok
+
+
+@njit(cache=True, nogil=True)
+def _interval(ad, dd, ws, tau, rows, xc, t0, h, nsub, u_hold, kdel, kdeld, cont, max_state, ok1):
+    """``nsub`` classical RK4 steps of length h from (t0, xc), in place.
+
+    ``rows`` (7, 2N): k1 (holding f(t0, xc) on entry; ``ok1`` whether it succeeded), k2,
+    k3, k4, the stage state, the stage sum, the next state.  Returns (status, component,
+    steps done).  On success ``xc`` is the state at t0 + nsub h; on failure ``xc`` is the
+    last good state (the start of the failing sub-step) and ``rows[6]`` the state where it
+    failed (the new state when :func:`check_state` refused it, else ``xc``).
+    """
+    m = xc.shape[0]
+    k1, k2, k3, k4, xs, acc, xn = rows[0], rows[1], rows[2], rows[3], rows[4], rows[5], rows[6]
+    stt = OK
+    comp = -1
+    steps = 0
+    while steps < nsub:
+        ts = t0 + steps * h
+        if steps > 0:
+            ok1 = _rhs_into(ad, dd, ws, tau, xc, ts, u_hold, kdel, kdeld, cont, k1)
+        if not ok1:
+            stt = _stage_status(xc)
+            xn[:] = xc
+            break
+        for i in range(m):
+            xs[i] = xc[i] + 0.5 * h * k1[i]
+        ok = _rhs_into(ad, dd, ws, tau, xs, ts + 0.5 * h, u_hold, kdel, kdeld, cont, k2)
+        if ok:
+            # the stage sum k1 + 2 k2 + 2 k3, accumulated in this order
+            for i in range(m):
+                xs[i] = xc[i] + 0.5 * h * k2[i]
+                acc[i] = k1[i] + 2.0 * k2[i]
+            ok = _rhs_into(ad, dd, ws, tau, xs, ts + 0.5 * h, u_hold, kdel, kdeld, cont, k3)
+            if ok:
+                for i in range(m):
+                    xs[i] = xc[i] + h * k3[i]
+                    acc[i] += 2.0 * k3[i]
+                ok = _rhs_into(ad, dd, ws, tau, xs, ts + h, u_hold, kdel, kdeld, cont, k4)
+        if not ok:
+            stt = _stage_status(xs)
+            xn[:] = xc
+            break
+        for i in range(m):
+            xn[i] = xc[i] + (h / 6.0) * (acc[i] + k4[i])
+        stt, comp = check_state(xn, max_state)
+        if stt != OK:
+            break
+        xc[:] = xn
+        steps += 1
+    return stt, comp, steps
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _stage_fast(
+    ang,
+    lp_r,
+    lp_c,
+    K,
+    D,
+    M,
+    A,
+    P,
+    G,
+    F,
+    Fp,
+    W,
+    R,
+    off,
+    amp,
+    om,
+    ph,
+    mask,
+    tau,
+    kdel,
+    kdeld,
+    cont,
+    t,
+    u_hold,
+    xq,
+    xd,
+    kq,
+    kd,
+):
+    """:func:`_rhs_into` for a fast arm (``ArmData.fast`` without gravity) on arrays only:
+    [kq; kd] = [q̇; q̈] at (t, [xq; xd]).  The kernel workspace comes split (``M`` ..
+    ``R``, :func:`kn.fd_split`) and the state halves as arrays of their own: no views, no
+    allocation, no raise, so numba prunes every reference count of the arguments."""
+    n = tau.shape[0]
+    N = xq.shape[0]
+    fd = off + amp * np.sin(om * t + ph)  # dist_eval, inline
+    for i in range(n):
+        tau[i] = u_hold[i] + mask[i] * fd
+    if cont:
+        for i in range(n):
+            acc = 0.0
+            for j in range(N - n):
+                acc += kdel[i, j] * xq[n + j] + kdeld[i, j] * xd[n + j]
+            tau[i] += acc
+    ok = kn.fd_core(xq, xd, tau, n, ang, lp_r, lp_c, K, D, M, A, P, G, F, Fp, W, R, kd)
+    for i in range(N):
+        kq[i] = xd[i]
+    return ok
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _interval_fast(
+    ang,
+    lp_r,
+    lp_c,
+    K,
+    D,
+    M,
+    A,
+    P,
+    G,
+    F,
+    Fp,
+    W,
+    R,
+    off,
+    amp,
+    om,
+    ph,
+    mask,
+    tau,
+    kdel,
+    kdeld,
+    cont,
+    xc,
+    xcq,
+    xcd,
+    xs,
+    xsq,
+    xsd,
+    xn,
+    acc,
+    k1,
+    k1q,
+    k1d,
+    k2,
+    k2q,
+    k2d,
+    k3,
+    k3q,
+    k3d,
+    k4,
+    k4q,
+    k4d,
+    t0,
+    h,
+    nsub,
+    u_hold,
+    max_state,
+    ok1,
+):
+    """:func:`_interval` for a fast arm, on arrays only (see :func:`_stage_fast`): the same
+    operations in the same order.  ``xc``, ``xs``, ``k1`` .. ``k4`` are (2N,) arrays and
+    ``xcq``/``xcd`` .. their halves (views made once by the caller); ``xn`` receives the
+    state where a failure happened."""
+    m = xc.shape[0]
+    stt = OK
+    comp = -1
+    steps = 0
+    while steps < nsub:
+        ts = t0 + steps * h
+        if steps > 0:
+            ok1 = _stage_fast(
+                ang,
+                lp_r,
+                lp_c,
+                K,
+                D,
+                M,
+                A,
+                P,
+                G,
+                F,
+                Fp,
+                W,
+                R,
+                off,
+                amp,
+                om,
+                ph,
+                mask,
+                tau,
+                kdel,
+                kdeld,
+                cont,
+                ts,
+                u_hold,
+                xcq,
+                xcd,
+                k1q,
+                k1d,
+            )
+        if not ok1:
+            stt = _stage_status(xc)
+            for i in range(m):
+                xn[i] = xc[i]
+            break
+        for i in range(m):
+            xs[i] = xc[i] + 0.5 * h * k1[i]
+        ok = _stage_fast(
+            ang,
+            lp_r,
+            lp_c,
+            K,
+            D,
+            M,
+            A,
+            P,
+            G,
+            F,
+            Fp,
+            W,
+            R,
+            off,
+            amp,
+            om,
+            ph,
+            mask,
+            tau,
+            kdel,
+            kdeld,
+            cont,
+            ts + 0.5 * h,
+            u_hold,
+            xsq,
+            xsd,
+            k2q,
+            k2d,
+        )
+        if ok:
+            for i in range(m):
+                xs[i] = xc[i] + 0.5 * h * k2[i]
+                acc[i] = k1[i] + 2.0 * k2[i]
+            ok = _stage_fast(
+                ang,
+                lp_r,
+                lp_c,
+                K,
+                D,
+                M,
+                A,
+                P,
+                G,
+                F,
+                Fp,
+                W,
+                R,
+                off,
+                amp,
+                om,
+                ph,
+                mask,
+                tau,
+                kdel,
+                kdeld,
+                cont,
+                ts + 0.5 * h,
+                u_hold,
+                xsq,
+                xsd,
+                k3q,
+                k3d,
+            )
+            if ok:
+                for i in range(m):
+                    xs[i] = xc[i] + h * k3[i]
+                    acc[i] += 2.0 * k3[i]
+                ok = _stage_fast(
+                    ang,
+                    lp_r,
+                    lp_c,
+                    K,
+                    D,
+                    M,
+                    A,
+                    P,
+                    G,
+                    F,
+                    Fp,
+                    W,
+                    R,
+                    off,
+                    amp,
+                    om,
+                    ph,
+                    mask,
+                    tau,
+                    kdel,
+                    kdeld,
+                    cont,
+                    ts + h,
+                    u_hold,
+                    xsq,
+                    xsd,
+                    k4q,
+                    k4d,
+                )
+        if not ok:
+            stt = _stage_status(xs)
+            for i in range(m):
+                xn[i] = xc[i]
+            break
+        for i in range(m):
+            xn[i] = xc[i] + (h / 6.0) * (acc[i] + k4[i])
+        stt, comp = check_state(xn, max_state)
+        if stt != OK:
+            break
+        for i in range(m):
+            xc[i] = xn[i]
+        steps += 1
+    return stt, comp, steps
 
 
 @njit(cache=True, nogil=True)
@@ -65,41 +406,6 @@ def _stage_status(xs):
         if not np.isfinite(xs[i]):
             return st.STAGE_NONFINITE
     return st.MASS_NOT_PD
-
-
-@njit(cache=True, nogil=True)
-def rk4_rest(ad, dd, x, t, h, u_hold, kdel, kdeld, cont, k1, ok1):
-    """One classical RK4 step of length h from (t, x), given its first stage k1 = f(t, x).
-
-    Returns (x_next, status): OK, or the status of the first failing stage.
-    """
-    m = x.shape[0]
-    if not ok1:
-        return x.copy(), _stage_status(x)
-    xs = np.empty(m)
-    for i in range(m):
-        xs[i] = x[i] + 0.5 * h * k1[i]
-    k2, ok2 = _rhs(ad, dd, xs, t + 0.5 * h, u_hold, kdel, kdeld, cont)
-    if not ok2:
-        return xs, _stage_status(xs)
-    # the stage sum k1 + 2 k2 + 2 k3 is accumulated in k2's array (ours: _rhs returns a
-    # new one), in the same order as in a separate buffer
-    acc = k2
-    for i in range(m):
-        xs[i] = x[i] + 0.5 * h * k2[i]
-        acc[i] = k1[i] + 2.0 * k2[i]
-    k3, ok3 = _rhs(ad, dd, xs, t + 0.5 * h, u_hold, kdel, kdeld, cont)
-    if not ok3:
-        return xs, _stage_status(xs)
-    for i in range(m):
-        xs[i] = x[i] + h * k3[i]
-        acc[i] += 2.0 * k3[i]
-    k4, ok4 = _rhs(ad, dd, xs, t + h, u_hold, kdel, kdeld, cont)
-    if not ok4:
-        return xs, _stage_status(xs)
-    for i in range(m):
-        xs[i] = x[i] + (h / 6.0) * (acc[i] + k4[i])
-    return xs, OK
 
 
 @njit(cache=True, nogil=True)
@@ -121,9 +427,21 @@ def check_state(x, max_state):
 
 @njit(cache=True, nogil=True)
 def advance(ad, dd, x, t0, h, nsub, u_hold, kdel, kdeld, cont, max_state):
-    """Integrate one sample interval; returns (x_end, status, component, steps_done, x_last_ok)."""
-    k1, ok1 = _rhs(ad, dd, x, t0, u_hold, kdel, kdeld, cont)
-    return advance_k1(ad, dd, x, t0, h, nsub, u_hold, kdel, kdeld, cont, max_state, k1, ok1)
+    """Integrate one sample interval; returns (x_end, status, component, steps_done, x_last_ok).
+
+    The closed loop's own numerics (:func:`_interval`), for the Python path, analysis and
+    the environments: ``x_end`` is the new state, or on failure the state where it failed
+    (a refused new state, else the last good one), ``x_last_ok`` the last good state.
+    """
+    ws, tau, rows = _workspace(ad)
+    xc = x.copy()
+    ok1 = _rhs_into(ad, dd, ws, tau, xc, t0, u_hold, kdel, kdeld, cont, rows[0])
+    stt, comp, steps = _interval(
+        ad, dd, ws, tau, rows, xc, t0, h, nsub, u_hold, kdel, kdeld, cont, max_state, ok1
+    )
+    if stt == OK:
+        return xc, stt, comp, steps, xc.copy()
+    return rows[6].copy(), stt, comp, steps, xc
 
 
 @njit(cache=True, nogil=True)
@@ -136,25 +454,6 @@ def advance_plant(ad, dd, x, t0, h, nsub, u_hold, max_state):
     n, N = ad.n, ad.N
     z = np.zeros((n, N - n))
     return advance(ad, dd, x, t0, h, nsub, u_hold, z, z, False, max_state)
-
-
-@njit(cache=True, nogil=True)
-def advance_k1(ad, dd, x, t0, h, nsub, u_hold, kdel, kdeld, cont, max_state, k1, ok1):
-    """:func:`advance` given the first RK4 stage f(t0, x) (reused from the diagnostics)."""
-    xc = x.copy()
-    for s in range(nsub):
-        if s == 0:
-            xn, status = rk4_rest(ad, dd, xc, t0, h, u_hold, kdel, kdeld, cont, k1, ok1)
-        else:
-            k1s, ok1s = _rhs(ad, dd, xc, t0 + s * h, u_hold, kdel, kdeld, cont)
-            xn, status = rk4_rest(ad, dd, xc, t0 + s * h, h, u_hold, kdel, kdeld, cont, k1s, ok1s)
-        if status != OK:
-            return xc, status, -1, s, xc
-        status, comp = check_state(xn, max_state)
-        if status != OK:
-            return xn, status, comp, s, xc
-        xc = xn
-    return xc, OK, -1, nsub, xc
 
 
 @njit(cache=True, nogil=True)
@@ -183,89 +482,201 @@ def run_samples(
     x_fail): the state after the last applied sample, the law state that goes with it, and
     the row k_last of the last logged sample.  ``step`` and ``run`` are both calls of this
     one function, so stepping and running give bitwise-identical trajectories.
+
+    Everything the samples need is allocated here, once; per sample only the law's
+    returned arrays are new.
     """
     N = ad.N
+    n = ad.n
+    m = 2 * N
     Ts = cd.Ts
     h = Ts / nsub
+    cont = cd.uin_continuous
+    # Buffers, made once.  What the sample loop touches is a view without a reference
+    # count (_raw) of an owner kept alive to the end of this function; the law gets
+    # ordinary arrays (a law may keep what it is given in what it returns).
+    ws_own, tau_own, rows_own = _workspace(ad)
+    xc_own = x.copy()
+    ws, tau, rows, xc = _raw(ws_own), _raw(tau_own), _raw(rows_own), _raw(xc_own)
+    mask, kdel, kdeld = _raw(dd.mask), _raw(cd.k_delta), _raw(cd.k_delta_dot)
+    Xr, Ur, YRr, YRDr, FDr, DIAGr = _raw(X), _raw(U), _raw(YR), _raw(YRD), _raw(FD), _raw(DIAG)
+    # the fast arm's arrays: the plant, the split kernel workspace, the disturbance, and
+    # the state rows and their halves (see _stage_fast)
+    fast = ad.fast and ad.gravity == 0.0
+    ang, lp_r, lp_c, K, D = _raw(ad.ang), _raw(ad.lp_r), _raw(ad.lp_c), _raw(ad.K), _raw(ad.D)
+    M, A, P, G, F, Fp, W, Rr = kn.fd_split(ws, N, ang.shape[0])
+    off, amp, om, ph = dd.offset, dd.amplitude, dd.omega, dd.phase
+    k1, k2, k3, k4 = rows[0], rows[1], rows[2], rows[3]
+    xs, acc, xn = rows[4], rows[5], rows[6]
+    xcq, xcd, xsq, xsd = xc[:N], xc[N:], xs[:N], xs[N:]
+    k1q, k1d, k2q, k2d = k1[:N], k1[N:], k2[:N], k2[N:]
+    k3q, k3d, k4q, k4d = k3[:N], k3[N:], k4[:N], k4[N:]
     status = OK
     comp = -1
     k_end = k0 + nk
     k_last = k_end if final else k_end - 1
     t_fail = np.nan
-    x_fail = x.copy()
     # per-sample inputs of the law, refilled in place (the law is pure: it keeps no
     # reference to them and returns new arrays)
-    n = ad.n
     q = np.empty(N)
     qd = np.empty(N)
     R = np.empty((3, n))
     yr, ydr, yddr = R[0], R[1], R[2]
+    u_hold_own = np.empty(n)
+    u_hold = _raw(u_hold_own)
+    nd = DIAG.shape[1]
     for k in range(k0, k_end + 1):
         if k == k_end and not final:
             break
         t = k * Ts
         for i in range(N):
-            q[i] = x[i]
-            qd[i] = x[N + i]
+            q[i] = xc[i]
+            qd[i] = xc[N + i]
         ref_eval_into(rd, k, t, R)
-        X[k] = x
+        for i in range(m):
+            Xr[k, i] = xc[i]
         fdv = dd.offset + dd.amplitude * np.sin(dd.omega * t + dd.phase)  # dist_eval
         for i in range(n):
-            FD[k, i] = dd.mask[i] * fdv
+            FDr[k, i] = mask[i] * fdv
         if not _finite3(yr, ydr, yddr):
             status = st.REFERENCE_NONFINITE
             k_last = k
             t_fail = t
-            x_fail = x.copy()
             break
-        YR[k] = yr
-        YRD[k] = ydr
+        for i in range(n):
+            YRr[k, i] = yr[i]
+            YRDr[k, i] = ydr[i]
         u, u_ex, _u_in, s_new, diag, cst = law_update(cd, ad, q, qd, yr, ydr, yddr, s)
         if cst != OK:
             status = cst
             k_last = k
             t_fail = t
-            x_fail = x.copy()
             break
-        U[k] = u
-        DIAG[k] = diag
-        if cd.uin_continuous:
-            u_hold = u_ex
-        else:
-            u_hold = u
+        for i in range(n):
+            Ur[k, i] = u[i]
+            u_hold[i] = u_ex[i] if cont else u[i]
+        for i in range(nd):
+            DIAGr[k, i] = diag[i]
         # first RK4 stage f(t_k, x_k): q̈ under the applied torque, reused below
-        k1, ok1 = _rhs(ad, dd, x, t, u_hold, cd.k_delta, cd.k_delta_dot, cd.uin_continuous)
+        if fast:
+            ok1 = _stage_fast(
+                ang,
+                lp_r,
+                lp_c,
+                K,
+                D,
+                M,
+                A,
+                P,
+                G,
+                F,
+                Fp,
+                W,
+                Rr,
+                off,
+                amp,
+                om,
+                ph,
+                mask,
+                tau,
+                kdel,
+                kdeld,
+                cont,
+                t,
+                u_hold,
+                xcq,
+                xcd,
+                k1q,
+                k1d,
+            )
+        else:
+            ok1 = _rhs_into(
+                ad, dd, ws_own, tau_own, xc_own, t, u_hold, kdel, kdeld, cont, rows_own[0]
+            )
         if TRUE.shape[1] > 0 and ok1:
             TRUE[k] = law_truth(cd, k1[N:], u_ex, diag)
         if k == k_end:
             break
-        xn, stt, c, steps, x_ok = advance_k1(
-            ad,
-            dd,
-            x,
-            t,
-            h,
-            nsub,
-            u_hold,
-            cd.k_delta,
-            cd.k_delta_dot,
-            cd.uin_continuous,
-            max_state,
-            k1,
-            ok1,
-        )
+        if fast:
+            stt, c, steps = _interval_fast(
+                ang,
+                lp_r,
+                lp_c,
+                K,
+                D,
+                M,
+                A,
+                P,
+                G,
+                F,
+                Fp,
+                W,
+                Rr,
+                off,
+                amp,
+                om,
+                ph,
+                mask,
+                tau,
+                kdel,
+                kdeld,
+                cont,
+                xc,
+                xcq,
+                xcd,
+                xs,
+                xsq,
+                xsd,
+                xn,
+                acc,
+                k1,
+                k1q,
+                k1d,
+                k2,
+                k2q,
+                k2d,
+                k3,
+                k3q,
+                k3d,
+                k4,
+                k4q,
+                k4d,
+                t,
+                h,
+                nsub,
+                u_hold,
+                max_state,
+                ok1,
+            )
+        else:
+            stt, c, steps = _interval(
+                ad,
+                dd,
+                ws_own,
+                tau_own,
+                rows_own,
+                xc_own,
+                t,
+                h,
+                nsub,
+                u_hold,
+                kdel,
+                kdeld,
+                cont,
+                max_state,
+                ok1,
+            )
         if stt != OK:
             status = stt
             comp = c
             k_last = k
             t_fail = (k * nsub + steps + 1) * (Ts / nsub)  # from integers, like t_k
-            x_fail = x_ok
             break
-        x = xn
         s = s_new
-    if status == OK:
-        x_fail = x.copy()  # the last (finite) state of a run that did not fail
-    return x, s, status, comp, k_last, t_fail, x_fail
+    _keep(ws_own, tau_own, rows_own, u_hold_own, xc_own)
+    # the state after the last applied sample; on failure the last good state (the start
+    # of the failing sub-step, or x_k when the sample itself failed) is x_fail
+    return xc_own, s, status, comp, k_last, t_fail, xc_own.copy()
 
 
 @njit(cache=True, nogil=True)

@@ -1,0 +1,46 @@
+"""numba helpers of the compiled loops: array views without a reference count.
+
+numba gives array values an atomic reference-count increment and decrement wherever it
+cannot prove them redundant (it can inside one basic block, or around a leaf function with
+a single exit).  In the closed loop's sample loop they cost more than a third of a run
+(measured with ``perf``: the ``lock incq``/``lock decq`` of NRT_incref/NRT_decref).  A
+view made by :func:`raw` has no count (a null meminfo), so those operations are a null
+test.  Such a view is valid only while the array it was made from is alive: a function
+that makes them keeps every owner alive to its end (:func:`keep`), never returns them,
+and never hands them to code that could keep them.
+"""
+
+from __future__ import annotations
+
+from numba import carray, njit, types
+from numba.extending import intrinsic
+
+
+@intrinsic
+def _data_ptr(typingctx, arr):
+    """The data pointer of an array (for :func:`raw`)."""
+    sig = types.CPointer(arr.dtype)(arr)
+
+    def codegen(context, builder, signature, args):
+        return context.make_array(signature.args[0])(context, builder, args[0]).data
+
+    return sig, codegen
+
+
+@njit(cache=True, nogil=True, inline="always")
+def raw(a):
+    """A view of ``a`` without its reference count (same type, same memory).
+
+    numba gives array values an atomic reference-count increment and decrement wherever
+    it cannot prove them redundant, and in the sample loop those cost more than a third
+    of the run; on a view without a count (a null meminfo) they are a null test.  Valid
+    only while ``a`` itself is alive: the loop keeps every owner alive to its end.
+    """
+    return carray(_data_ptr(a), a.shape)
+
+
+@njit(cache=True, nogil=True)
+def keep(a, b, c, d, e):
+    """Nothing: called at the end of a loop so that the owners of its raw views live to
+    there."""
+    return a.shape[0] + b.shape[0] + c.shape[0] + d.shape[0] + e.shape[0]
