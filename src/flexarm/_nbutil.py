@@ -44,3 +44,25 @@ def keep(a, b, c, d, e):
     """Nothing: called at the end of a loop so that the owners of its raw views live to
     there."""
     return a.shape[0] + b.shape[0] + c.shape[0] + d.shape[0] + e.shape[0]
+
+
+@intrinsic
+def uncounted(typingctx, tup):
+    """A copy of the record ``tup`` (a named tuple) whose array fields are :func:`raw`
+    views: passing it to a compiled function costs no reference counting of its arrays.
+    Valid while ``tup`` is alive; a function given it must not return its arrays."""
+    if not isinstance(tup, types.BaseTuple):
+        return None
+    sig = tup(tup)
+
+    def codegen(context, builder, signature, args):
+        ty = signature.args[0]
+        val = args[0]
+        for i, mty in enumerate(ty.types):
+            if isinstance(mty, types.Array):
+                ary = context.make_array(mty)(context, builder, builder.extract_value(val, i))
+                ary.meminfo = ary.meminfo.type(None)
+                val = builder.insert_value(val, ary._getvalue(), i)
+        return val
+
+    return sig, codegen

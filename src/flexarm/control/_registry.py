@@ -4,7 +4,8 @@ A law is a frozen ``NamedTuple`` of plain arrays and numbers (its *data*) plus
 
 - ``init(cd, q, qdot) -> s``: the flat controller state at the first sample;
 - ``update(cd, ad, q, qdot, y_r, ydot_r, yddot_r, s) -> (u, u_ex, u_in, s_new, diag, status)``:
-  one sample, pure (it must not modify ``s``); ``u`` is the torque to hold, ``u_ex``/``u_in``
+  one sample, pure (it must not modify ``s``, and every array it returns is new: never an
+  input or an array of ``cd``, which the loop passes as uncounted views); ``u`` is the torque to hold, ``u_ex``/``u_in``
   its parts (``u_in`` is the internal-dynamics term of eq. 13, zero for most laws), ``diag``
   a flat row of diagnostics whose layout the law declares in its :class:`LawSpec`, and
   ``status`` a :mod:`flexarm.status` code (``OK``, ``SINGULAR_B``, ``TORQUE_NONFINITE``);

@@ -20,6 +20,7 @@ from numba import njit
 from .. import status as st
 from .._nbutil import keep as _keep
 from .._nbutil import raw as _raw
+from .._nbutil import uncounted as _uncounted
 from ..control._registry import is_cacheable, law_init, law_truth, law_update
 from ..control.reference import ref_eval, ref_eval_into
 from ..model import _kernels as kn
@@ -171,7 +172,9 @@ def _stage_fast(
     allocation, no raise, so numba prunes every reference count of the arguments."""
     n = tau.shape[0]
     N = xq.shape[0]
-    fd = off + amp * np.sin(om * t + ph)  # dist_eval, inline
+    # dist_eval, inline (a zero amplitude skips the sine: off + 0·sin = off, up to the
+    # sign of a zero offset)
+    fd = off + amp * np.sin(om * t + ph) if amp != 0.0 else off
     for i in range(n):
         tau[i] = u_hold[i] + mask[i] * fd
     if cont:
@@ -500,6 +503,8 @@ def run_samples(
     ws, tau, rows, xc = _raw(ws_own), _raw(tau_own), _raw(rows_own), _raw(xc_own)
     mask, kdel, kdeld = _raw(dd.mask), _raw(cd.k_delta), _raw(cd.k_delta_dot)
     Xr, Ur, YRr, YRDr, FDr, DIAGr = _raw(X), _raw(U), _raw(YR), _raw(YRD), _raw(FD), _raw(DIAG)
+    # the law and the arm as records of uncounted views (a law returns new arrays)
+    cdr, adr = _uncounted(cd), _uncounted(ad)
     # the fast arm's arrays: the plant, the split kernel workspace, the disturbance, and
     # the state rows and their halves (see _stage_fast)
     fast = ad.fast and ad.gravity == 0.0
@@ -546,7 +551,7 @@ def run_samples(
         for i in range(n):
             YRr[k, i] = yr[i]
             YRDr[k, i] = ydr[i]
-        u, u_ex, _u_in, s_new, diag, cst = law_update(cd, ad, q, qd, yr, ydr, yddr, s)
+        u, u_ex, _u_in, s_new, diag, cst = law_update(cdr, adr, q, qd, yr, ydr, yddr, s)
         if cst != OK:
             status = cst
             k_last = k
@@ -594,7 +599,7 @@ def run_samples(
                 ad, dd, ws_own, tau_own, xc_own, t, u_hold, kdel, kdeld, cont, rows_own[0]
             )
         if TRUE.shape[1] > 0 and ok1:
-            TRUE[k] = law_truth(cd, k1[N:], u_ex, diag)
+            TRUE[k] = law_truth(cdr, k1[N:], u_ex, diag)
         if k == k_end:
             break
         if fast:
