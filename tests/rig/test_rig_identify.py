@@ -133,6 +133,15 @@ def test_cli_replay_and_identify_errors(tmp_path, capsys):
     assert set(m["measured"]) == keys == set(m["predicted"])
     assert (tmp_path / "r" / "overlay.png").stat().st_size > 10_000
     assert "NRMSE" in out
+    # the folder is written whole: a second replay into it needs --overwrite
+    (tmp_path / "r" / "stale.txt").write_text("from an earlier run")
+    rc = main(["replay", "lqg_step_10deg_run01", "--out", str(tmp_path / "r")])
+    _, err = capsys.readouterr()
+    assert rc == 2 and "--overwrite" in err and (tmp_path / "r" / "stale.txt").exists()
+    rc = main(["replay", "lqg_step_10deg_run01", "--out", str(tmp_path / "r"), "--overwrite"])
+    capsys.readouterr()
+    assert rc == 0 and not (tmp_path / "r" / "stale.txt").exists()
+    assert (tmp_path / "r" / "metrics.json").is_file()
     rc = main(["identify", "--train", "--out", str(tmp_path / "i")])
     _, err = capsys.readouterr()
     assert rc == 2 and "empty" in err

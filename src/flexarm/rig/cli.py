@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from .. import _io
+
 
 def _cmd_replay(args) -> int:
     from .data import load_run, resolve
@@ -13,7 +15,9 @@ def _cmd_replay(args) -> int:
     path = resolve(args.file)
     n = load_run(path).n_stages
     params = load_params(args.params, n) if args.params else default_params(n)
-    res = replay(path, params, Path(args.out), mode="open" if args.open_loop else "closed")
+    # the folder is written whole or not at all (an existing one needs --overwrite)
+    with _io.fresh_folder(Path(args.out), args.overwrite) as tmp:
+        res = replay(path, params, tmp, mode="open" if args.open_loop else "closed")
     f, m, p = res["fit"], res["measured"], res["predicted"]
 
     def g(x, fmt=".3g"):
@@ -33,8 +37,9 @@ def _cmd_identify(args) -> int:
     kw = {"max_nfev": args.max_nfev}
     if args.params:
         kw["names"] = tuple(x.strip() for x in args.params.split(",") if x.strip())
-    res = run_identify(Path(args.data) if args.data else None, args.train, args.validate,
-                       Path(args.out), **kw)  # fmt: skip
+    with _io.fresh_folder(Path(args.out), args.overwrite) as tmp:
+        res = run_identify(Path(args.data) if args.data else None, args.train, args.validate,
+                           tmp, **kw)  # fmt: skip
     ident = res["ident"]
     for k, v in ident.values.items():
         lo, hi = ident.ci95[k]
@@ -51,6 +56,7 @@ def add_subparsers(sub) -> None:
     s.add_argument("file", help="a run file (.mat), an fsf folder, or a shipped run's name")
     s.add_argument("--params", help="identified.toml (default: the identified values shipped)")
     s.add_argument("--out", default="results/replay", help="output folder")
+    s.add_argument("--overwrite", action="store_true", help="replace what --out holds")
     s.add_argument("--open-loop", action="store_true",
                    help="drive the model with the logged commanded current instead")  # fmt: skip
     s.set_defaults(func=_cmd_replay)
@@ -59,6 +65,7 @@ def add_subparsers(sub) -> None:
     s.add_argument("--train", nargs="*", default=[], metavar="FILE", help="training runs")
     s.add_argument("--validate", nargs="*", default=[], metavar="FILE", help="left-out runs")
     s.add_argument("--out", default="results/identify", help="output folder")
+    s.add_argument("--overwrite", action="store_true", help="replace what --out holds")
     s.add_argument("--params", help="comma-separated parameters to fit (default: all six)")
     s.add_argument("--max-nfev", type=int, default=40, help="most residual evaluations")
     s.set_defaults(func=_cmd_identify)
