@@ -7,8 +7,10 @@ Run ``python benchmarks/bench_law.py [--calls 20000] [--repeats 5] [--runs 3]``.
   joint PD and an LQR law (paper arm, 2 x 2 modes), each called ``--calls`` times inside
   a compiled loop at a fixed mid-run state (the state after 0.5 s of the feasible-case1
   composite run), so that neither Python nor numba dispatch is in the figure.
-* Plant: one right-hand-side evaluation of the loop (``_loop._rhs``: q̈ under a held
-  torque and the disturbance), the unit the RK4 step costs four of.
+* Plant: one right-hand-side evaluation (q̈ under a held torque and the disturbance), the
+  unit the RK4 step costs four of: the loop's own ``_loop._stage_fast`` on buffers made
+  once (where the checkout has it), and ``_loop._rhs``, the allocating helper of the
+  Python paths.
 * Closed loop: the 10-s feasible-case1 runs of both controllers through
   ``flexarm.sim.simulate`` (10 000 samples at Ts = dt = 1 ms, one RK4 step per sample):
   wall time of the whole call, µs per sample, and runs per second.
@@ -45,6 +47,7 @@ def main(argv=None) -> int:
     from flexarm.control._registry import law_update
     from flexarm.experiments.runner import build
     from flexarm.experiments.scenario import load_scenario
+    from flexarm.model import _kernels as kn
     from flexarm.sim import _loop, simulate
 
     @njit(nogil=True)
@@ -67,6 +70,32 @@ def main(argv=None) -> int:
             k, ok = _loop._rhs(ad, dd, x, 0.0, u, kdel, kdel, False)
             acc += k[-1] + ok
         return acc
+
+    stage = getattr(_loop, "_stage_fast", None)  # the loop's plant step (newer checkouts)
+    if stage is not None:
+        from flexarm._nbutil import raw  # the loop passes views without a reference count
+
+        @njit(nogil=True)
+        def stage_loop(ad, dd, x, u, kdel, count):
+            N = ad.N
+            ws_own = np.zeros(kn.fd_workspace_size(N, ad.ang.shape[0]))
+            M, A, P, G, F, Fp, W, R = kn.fd_split(raw(ws_own), N, ad.ang.shape[0])
+            ang, lp_r, lp_c, K, D = raw(ad.ang), raw(ad.lp_r), raw(ad.lp_c), raw(ad.K), raw(ad.D)
+            mask, kd0 = raw(dd.mask), raw(kdel)
+            off, amp, om, ph = dd.offset, dd.amplitude, dd.omega, dd.phase
+            own = np.empty((4, N))
+            own[0] = x[:N]
+            own[1] = x[N:]
+            bufs = raw(own)
+            xq, xd, kq, kd = bufs[0], bufs[1], bufs[2], bufs[3]
+            tau_own = np.empty(ad.n)
+            tau, ur = raw(tau_own), raw(u)
+            acc = 0.0
+            for _ in range(count):
+                ok = stage(ang, lp_r, lp_c, K, D, M, A, P, G, F, Fp, W, R, off, amp, om, ph,
+                           mask, tau, kd0, kd0, False, 0.0, ur, xq, xd, kq, kd)  # fmt: skip
+                acc += kd[N - 1] + ok
+            return acc + ws_own[0] + own[0, 0] + tau_own[0]
 
     def per_call(fn, *a):
         fn(*a, 10)  # compile / warm up
@@ -119,8 +148,11 @@ def main(argv=None) -> int:
 
     dd = (s1.disturbance or SinusoidalDisturbance.none()).data(arm.n)
     kdel = np.zeros((arm.n, N - arm.n))
+    if stage is not None:
+        us, lo = per_call(stage_loop, arm.data, dd, x, np.zeros(arm.n), kdel)
+        print(f"  {'plant RHS _loop._stage_fast (1 of 4)':<34}{us:10.2f}{lo:9.2f}")
     us, lo = per_call(rhs_loop, arm.data, dd, x, np.zeros(arm.n), kdel)
-    print(f"  {'plant RHS _loop._rhs (1 of 4/step)':<34}{us:10.2f}{lo:9.2f}")
+    print(f"  {'plant RHS _loop._rhs (Python paths)':<34}{us:10.2f}{lo:9.2f}")
 
     T = cfg1["sim"]["t_final"]
     print(f"\n  feasible-case1, T = {T:g} s, dt = {dt:g} s")
