@@ -384,14 +384,16 @@ def _clip(ue, ui, lim):
 
 
 @njit(cache=True, nogil=True)
-def update(cd, ad, q, qd, yr, ydr, yddr, s):
-    """One sample of the law.  Returns (u, u_ex, u_in, new_state, diag, status).
+def update_into(cd, ad, q, qd, yr, ydr, yddr, s, s_new, u, u_ex, u_in, diag):
+    """One sample of the law into the caller's arrays; returns the status.
 
-    status: :mod:`flexarm.status` OK, SINGULAR_B or TORQUE_NONFINITE.
-    diag = [u_ex | u_in | ω̂ᵀϑ | D̂ | column norms of ω̂ | B (row-major)].
+    ``u``, ``u_ex``, ``u_in`` (n,), ``s_new`` (the state's size, not ``s``) and ``diag``
+    (5n + n²) are overwritten: diag = [u_ex | u_in | ω̂ᵀϑ | D̂ | column norms of ω̂ |
+    B (row-major)].  status: :mod:`flexarm.status` OK, SINGULAR_B (then u, u_ex and diag
+    are zero and s_new is unspecified) or TORQUE_NONFINITE.
 
-    The arithmetic is that of the vector form (in comments); it is written out element
-    by element into one work buffer so that a sample allocates only what it returns.
+    The arithmetic is that of the vector form (in comments), written out element by
+    element into one small work buffer.
     """
     n = cd.n
     P = cd.centers.shape[0]
@@ -400,11 +402,16 @@ def update(cd, ad, q, qd, yr, ydr, yddr, s):
     C, k1, k2, kd2 = cd.C, cd.k1, cd.k2, cd.kd2
     kdel, kdeld = cd.k_delta, cd.k_delta_dot
     centers, scale = cd.centers, cd.nn_scale
-    diag = np.zeros(5 * n + n * n)
-    s_new = s.copy()
-    u_in = np.empty(n)
-    u_ex = np.empty(n)
-    u = np.empty(n)
+    for i in range(diag.shape[0]):
+        diag[i] = 0.0
+    # the state blocks this configuration does not advance are carried over
+    zo = n + P * n
+    if not cd.use_nn:
+        for i in range(zo):
+            s_new[i] = s[i]
+    if not cd.use_dob:
+        for i in range(zo, zo + n):
+            s_new[i] = s[i]
     # work: y | ẏ | e1 | e2 | ẋ2d | v | k_d2 e2 | scratch (ẏ − ẏ_r, g, forcing + ẑ) |
     # z or the forcing (2n) | g (n)
     w = np.empty(11 * n)
@@ -435,7 +442,7 @@ def update(cd, ad, q, qd, yr, ydr, yddr, s):
         w[XD + i] = -_dot_row(k1, i, w, T) + yddr[i]  # ẋ2d = −k1(ẏ − ẏ_r) + ÿ_r
     ok = _gain_into(cd.input_gain, C, ad, q, diag, B)
     if not ok:
-        return np.zeros(n), np.zeros(n), u_in, s_new, np.zeros(5 * n + n * n), st.SINGULAR_B
+        return _singular(u, u_ex, diag)
     for i in range(n):  # v = −k2 e2 − e1 + ẋ2d
         w[V + i] = -_dot_row(k2, i, w, E2) - w[E1 + i] + w[XD + i]
     if cd.use_nn:
@@ -510,7 +517,7 @@ def update(cd, ad, q, qd, yr, ydr, yddr, s):
         for i in range(n):
             u_ex[i] = _dot_row(Binv, i, w, V)
     if not oks:
-        return np.zeros(n), np.zeros(n), u_in, s_new, np.zeros(5 * n + n * n), st.SINGULAR_B
+        return _singular(u, u_ex, diag)
     for i in range(n):
         u_ex[i], _t = _clip(u_ex[i], u_in[i], cd.torque_limit)
     for i in range(n):  # bu = B u_ex, kept in u (overwritten at the end)
@@ -549,7 +556,34 @@ def update(cd, ad, q, qd, yr, ydr, yddr, s):
         finite = finite and np.isfinite(u[i])
         diag[i] = u_ex[i]
         diag[n + i] = u_in[i]
-    status = st.OK if finite else st.TORQUE_NONFINITE
+    return st.OK if finite else st.TORQUE_NONFINITE
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _singular(u, u_ex, diag):
+    for i in range(u.shape[0]):
+        u[i] = 0.0
+        u_ex[i] = 0.0
+    for i in range(diag.shape[0]):
+        diag[i] = 0.0
+    return st.SINGULAR_B
+
+
+@njit(cache=True, nogil=True)
+def update(cd, ad, q, qd, yr, ydr, yddr, s):
+    """One sample of the law (the pure form of :func:`update_into`).
+
+    Returns (u, u_ex, u_in, new_state, diag, status); with SINGULAR_B the new state is s.
+    """
+    n = cd.n
+    u = np.empty(n)
+    u_ex = np.empty(n)
+    u_in = np.empty(n)
+    s_new = s.copy()
+    diag = np.zeros(5 * n + n * n)
+    status = update_into(cd, ad, q, qd, yr, ydr, yddr, s, s_new, u, u_ex, u_in, diag)
+    if status == st.SINGULAR_B:
+        s_new[:] = s
     return u, u_ex, u_in, s_new, diag, status
 
 
@@ -567,4 +601,4 @@ def truth(cd, qdd, u_ex, diag):
     return out
 
 
-register_law(BacksteppingData, init=init_state, update=update, truth=truth)
+register_law(BacksteppingData, init=init_state, update=update, truth=truth, update_into=update_into)

@@ -10,7 +10,12 @@ A law is a frozen ``NamedTuple`` of plain arrays and numbers (its *data*) plus
   a flat row of diagnostics whose layout the law declares in its :class:`LawSpec`, and
   ``status`` a :mod:`flexarm.status` code (``OK``, ``SINGULAR_B``, ``TORQUE_NONFINITE``);
 - ``truth(cd, qdd, u_ex, diag) -> row`` (optional): quantities that need the plant's true
-  acceleration q̈ at the sample (the lumped unknown an estimator tracks); default none.
+  acceleration q̈ at the sample (the lumped unknown an estimator tracks); default none;
+- ``update_into(cd, ad, q, qdot, y_r, ydot_r, yddot_r, s, s_new, u, u_ex, u_in, diag) ->
+  status`` (optional): ``update`` writing into the loop's arrays instead of returning new
+  ones (the same values; ``s_new`` is a separate array and may be left unspecified when the
+  status is not OK).  The closed loop uses it when given, so that a sample allocates nothing;
+  without it the loop calls ``update`` and copies what it returns.
 
 Every law's data must also have the fields the loop reads: ``Ts`` (s), ``k_delta`` and
 ``k_delta_dot`` ((n, N − n) internal-dynamics gains) and ``uin_continuous`` (bool: apply
@@ -82,6 +87,7 @@ class _Impl:
     init: object
     update: object
     truth: object
+    update_into: object = None
 
 
 _LAWS: dict[type, _Impl] = {}
@@ -92,11 +98,11 @@ def _no_truth(cd, qdd, u_ex, diag):
     return np.zeros(0)
 
 
-def register_law(data_type: type, *, init, update, truth=None) -> None:
+def register_law(data_type: type, *, init, update, truth=None, update_into=None) -> None:
     """Register the compiled functions of a law whose data has type ``data_type``."""
     if not (isinstance(data_type, type) and issubclass(data_type, tuple)):
         raise TypeError("register_law: data_type must be a NamedTuple class")
-    _LAWS[data_type] = _Impl(init, update, truth if truth is not None else _no_truth)
+    _LAWS[data_type] = _Impl(init, update, truth if truth is not None else _no_truth, update_into)
 
 
 def is_registered(data) -> bool:
@@ -133,6 +139,12 @@ def law_truth(cd, qdd, u_ex, diag):  # pragma: no cover - see law_init
     raise NotImplementedError
 
 
+def law_update_into(
+    cd, ad, q, qd, yr, ydr, yddr, s, s_new, u, u_ex, u_in, diag
+):  # pragma: no cover
+    raise NotImplementedError
+
+
 def _body(f, wrapper):
     """The overload's implementation: the law's own Python function when it is a numba
     dispatcher (its body is compiled into the caller; a wrapper that calls the dispatcher
@@ -158,6 +170,36 @@ def _ov_update(cd, ad, q, qd, yr, ydr, yddr, s):
         return None
     f = impl.update
     return _body(f, lambda cd, ad, q, qd, yr, ydr, yddr, s: f(cd, ad, q, qd, yr, ydr, yddr, s))
+
+
+@overload(law_update_into)
+def _ov_update_into(cd, ad, q, qd, yr, ydr, yddr, s, s_new, u, u_ex, u_in, diag):
+    impl = _impl_for(cd)
+    if impl is None:
+        return None
+    if impl.update_into is not None:
+        f = impl.update_into
+        return _body(
+            f,
+            lambda cd, ad, q, qd, yr, ydr, yddr, s, s_new, u, u_ex, u_in, diag: f(
+                cd, ad, q, qd, yr, ydr, yddr, s, s_new, u, u_ex, u_in, diag
+            ),
+        )
+
+    def copy_out(cd, ad, q, qd, yr, ydr, yddr, s, s_new, u, u_ex, u_in, diag):
+        uu, ue, ui, sn, dg, status = law_update(cd, ad, q, qd, yr, ydr, yddr, s)
+        # (sizes as the law's LawSpec declares them; never beyond either array)
+        for i in range(min(u.shape[0], uu.shape[0], ue.shape[0], ui.shape[0])):
+            u[i] = uu[i]
+            u_ex[i] = ue[i]
+            u_in[i] = ui[i]
+        for i in range(min(s_new.shape[0], sn.shape[0])):
+            s_new[i] = sn[i]
+        for i in range(min(diag.shape[0], dg.shape[0])):
+            diag[i] = dg[i]
+        return status
+
+    return copy_out
 
 
 @overload(law_truth)

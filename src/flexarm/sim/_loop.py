@@ -21,7 +21,7 @@ from .. import status as st
 from .._nbutil import keep as _keep
 from .._nbutil import raw as _raw
 from .._nbutil import uncounted as _uncounted
-from ..control._registry import is_cacheable, law_init, law_truth, law_update
+from ..control._registry import is_cacheable, law_init, law_truth, law_update, law_update_into
 from ..control.reference import ref_eval, ref_eval_into
 from ..model import _kernels as kn
 from .disturbance import dist_eval
@@ -530,6 +530,17 @@ def run_samples(
     u_hold_own = np.empty(n)
     u_hold = _raw(u_hold_own)
     nd = DIAG.shape[1]
+    # the law's outputs: u, u_ex, u_in (rows of O), its diagnostics, and its state in two
+    # rows of S that swap roles each sample (row cur is the current state)
+    ns = s.shape[0]
+    O_own = np.zeros((3, n))
+    diag_own = np.zeros(nd)
+    S_own = np.empty((2, ns))
+    for i in range(ns):
+        S_own[0, i] = s[i]
+    O, diag, S = _raw(O_own), _raw(diag_own), _raw(S_own)
+    u, u_ex, u_in = O[0], O[1], O[2]
+    cur = 0
     for k in range(k0, k_end + 1):
         if k == k_end and not final:
             break
@@ -551,7 +562,9 @@ def run_samples(
         for i in range(n):
             YRr[k, i] = yr[i]
             YRDr[k, i] = ydr[i]
-        u, u_ex, _u_in, s_new, diag, cst = law_update(cdr, adr, q, qd, yr, ydr, yddr, s)
+        cst = law_update_into(
+            cdr, adr, q, qd, yr, ydr, yddr, S[cur], S[1 - cur], u, u_ex, u_in, diag
+        )
         if cst != OK:
             status = cst
             k_last = k
@@ -677,11 +690,13 @@ def run_samples(
             k_last = k
             t_fail = (k * nsub + steps + 1) * (Ts / nsub)  # from integers, like t_k
             break
-        s = s_new
+        cur = 1 - cur
     _keep(ws_own, tau_own, rows_own, u_hold_own, xc_own)
+    _keep(O_own, diag_own, S_own, S_own, S_own)
+    s_out = S_own[cur].copy()
     # the state after the last applied sample; on failure the last good state (the start
     # of the failing sub-step, or x_k when the sample itself failed) is x_fail
-    return xc_own, s, status, comp, k_last, t_fail, xc_own.copy()
+    return xc_own, s_out, status, comp, k_last, t_fail, xc_own.copy()
 
 
 @njit(cache=True, nogil=True)
