@@ -402,6 +402,21 @@ def _interval_fast(
     return stt, comp, steps
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _fast_views(ad, dd, ws, rows, xc):
+    """What :func:`_stage_fast` and :func:`_interval_fast` take, from raw views of a loop's
+    buffers: the plant's arrays (as raw views), the split kernel workspace, the
+    disturbance's scalars, the seven state rows and the halves of xc, xs and k1..k4."""
+    N = ad.N
+    ang, lp_r, lp_c, K, D = _raw(ad.ang), _raw(ad.lp_r), _raw(ad.lp_c), _raw(ad.K), _raw(ad.D)
+    M, A, P, G, F, Fp, W, R = kn.fd_split(ws, N, ang.shape[0])
+    k1, k2, k3, k4 = rows[0], rows[1], rows[2], rows[3]
+    xs, acc, xn = rows[4], rows[5], rows[6]
+    return (ang, lp_r, lp_c, K, D, M, A, P, G, F, Fp, W, R, dd.offset, dd.amplitude,
+            dd.omega, dd.phase, k1, k2, k3, k4, xs, acc, xn, xc[:N], xc[N:], xs[:N], xs[N:],
+            k1[:N], k1[N:], k2[:N], k2[N:], k3[:N], k3[N:], k4[:N], k4[N:])  # fmt: skip
+
+
 @njit(cache=True, nogil=True)
 def _stage_status(xs):
     """Why a stage's forward dynamics failed: its state overflowed, or M is not PD there."""
@@ -436,15 +451,76 @@ def advance(ad, dd, x, t0, h, nsub, u_hold, kdel, kdeld, cont, max_state):
     the environments: ``x_end`` is the new state, or on failure the state where it failed
     (a refused new state, else the last good one), ``x_last_ok`` the last good state.
     """
-    ws, tau, rows = _workspace(ad)
-    xc = x.copy()
-    ok1 = _rhs_into(ad, dd, ws, tau, xc, t0, u_hold, kdel, kdeld, cont, rows[0])
-    stt, comp, steps = _interval(
-        ad, dd, ws, tau, rows, xc, t0, h, nsub, u_hold, kdel, kdeld, cont, max_state, ok1
-    )
+    ws_own, tau_own, rows_own = _workspace(ad)
+    xc_own = x.copy()
+    if ad.fast and ad.gravity == 0.0:  # the loop's own array-only step on raw views
+        ws, tau, rows, xc = _raw(ws_own), _raw(tau_own), _raw(rows_own), _raw(xc_own)
+        mask, kd0, kd1, uh = _raw(dd.mask), _raw(kdel), _raw(kdeld), _raw(u_hold)
+        (ang, lp_r, lp_c, K, D, M, A, P, G, F, Fp, W, R, off, amp, om, ph, k1, k2, k3, k4, xs,
+         acc, xn, xcq, xcd, xsq, xsd, k1q, k1d, k2q, k2d, k3q, k3d, k4q, k4d) = _fast_views(
+            ad, dd, ws, rows, xc
+        )  # fmt: skip
+        ok1 = _stage_fast(ang, lp_r, lp_c, K, D, M, A, P, G, F, Fp, W, R, off, amp, om, ph,
+                          mask, tau, kd0, kd1, cont, t0, uh, xcq, xcd, k1q, k1d)  # fmt: skip
+        stt, comp, steps = _interval_fast(
+            ang,
+            lp_r,
+            lp_c,
+            K,
+            D,
+            M,
+            A,
+            P,
+            G,
+            F,
+            Fp,
+            W,
+            R,
+            off,
+            amp,
+            om,
+            ph,
+            mask,
+            tau,
+            kd0,
+            kd1,
+            cont,
+            xc,
+            xcq,
+            xcd,
+            xs,
+            xsq,
+            xsd,
+            xn,
+            acc,
+            k1,
+            k1q,
+            k1d,
+            k2,
+            k2q,
+            k2d,
+            k3,
+            k3q,
+            k3d,
+            k4,
+            k4q,
+            k4d,
+            t0,
+            h,
+            nsub,
+            uh,
+            max_state,
+            ok1,
+        )
+    else:
+        ok1 = _rhs_into(ad, dd, ws_own, tau_own, xc_own, t0, u_hold, kdel, kdeld, cont,
+                        rows_own[0])  # fmt: skip
+        stt, comp, steps = _interval(ad, dd, ws_own, tau_own, rows_own, xc_own, t0, h, nsub,
+                                     u_hold, kdel, kdeld, cont, max_state, ok1)  # fmt: skip
+    _keep(ws_own, tau_own, rows_own, xc_own, xc_own)
     if stt == OK:
-        return xc, stt, comp, steps, xc.copy()
-    return rows[6].copy(), stt, comp, steps, xc
+        return xc_own, stt, comp, steps, xc_own.copy()
+    return rows_own[6].copy(), stt, comp, steps, xc_own
 
 
 @njit(cache=True, nogil=True)
@@ -505,17 +581,12 @@ def run_samples(
     Xr, Ur, YRr, YRDr, FDr, DIAGr = _raw(X), _raw(U), _raw(YR), _raw(YRD), _raw(FD), _raw(DIAG)
     # the law and the arm as records of uncounted views (a law returns new arrays)
     cdr, adr = _uncounted(cd), _uncounted(ad)
-    # the fast arm's arrays: the plant, the split kernel workspace, the disturbance, and
-    # the state rows and their halves (see _stage_fast)
+    # the fast arm's arrays (see _stage_fast)
     fast = ad.fast and ad.gravity == 0.0
-    ang, lp_r, lp_c, K, D = _raw(ad.ang), _raw(ad.lp_r), _raw(ad.lp_c), _raw(ad.K), _raw(ad.D)
-    M, A, P, G, F, Fp, W, Rr = kn.fd_split(ws, N, ang.shape[0])
-    off, amp, om, ph = dd.offset, dd.amplitude, dd.omega, dd.phase
-    k1, k2, k3, k4 = rows[0], rows[1], rows[2], rows[3]
-    xs, acc, xn = rows[4], rows[5], rows[6]
-    xcq, xcd, xsq, xsd = xc[:N], xc[N:], xs[:N], xs[N:]
-    k1q, k1d, k2q, k2d = k1[:N], k1[N:], k2[:N], k2[N:]
-    k3q, k3d, k4q, k4d = k3[:N], k3[N:], k4[:N], k4[N:]
+    (ang, lp_r, lp_c, K, D, M, A, P, G, F, Fp, W, Rr, off, amp, om, ph, k1, k2, k3, k4, xs,
+     acc, xn, xcq, xcd, xsq, xsd, k1q, k1d, k2q, k2d, k3q, k3d, k4q, k4d) = _fast_views(
+        ad, dd, ws, rows, xc
+    )  # fmt: skip
     status = OK
     comp = -1
     k_end = k0 + nk
