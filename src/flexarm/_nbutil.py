@@ -40,10 +40,10 @@ def raw(a):
 
 
 @njit(cache=True, nogil=True)
-def keep(a, b, c, d, e):
-    """Nothing: called at the end of a loop so that the owners of its raw views live to
-    there."""
-    return a.shape[0] + b.shape[0] + c.shape[0] + d.shape[0] + e.shape[0]
+def keep(*arrays):
+    """Nothing: called at the end of a function so that the owners of its raw views live
+    to there."""
+    return len(arrays)
 
 
 @intrinsic

@@ -31,8 +31,8 @@ OK = st.OK
 
 # Reference counting (see flexarm._nbutil): the sample loop works on views without a
 # reference count of buffers made once per call, and the fast arm's plant step
-# (_stage_fast, _interval_fast) takes only arrays, so that no atomic count is paid per
-# sample on the plant side.
+# (_stage_fast, _interval_fast) takes those views as plain array arguments, so that no
+# atomic count is paid per sample on the plant side.
 
 
 @njit(cache=True, nogil=True)
@@ -168,8 +168,10 @@ def _stage_fast(
 ):
     """:func:`_rhs_into` for a fast arm (``ArmData.fast`` without gravity) on arrays only:
     [kq; kd] = [q̇; q̈] at (t, [xq; xd]).  The kernel workspace comes split (``M`` ..
-    ``R``, :func:`kn.fd_split`) and the state halves as arrays of their own: no views, no
-    allocation, no raise, so numba prunes every reference count of the arguments."""
+    ``R``, :func:`kn.fd_split`) and the state halves as views made once: it makes no
+    view and allocates nothing.  numba still counts its array arguments (it calls
+    :func:`kn.fd_core`), so callers pass views without a count (flexarm._nbutil.raw),
+    for which a count is a null test."""
     n = tau.shape[0]
     N = xq.shape[0]
     # dist_eval, inline (a zero amplitude skips the sine: off + 0·sin = off, up to the
@@ -241,7 +243,9 @@ def _interval_fast(
     ok1,
 ):
     """:func:`_interval` for a fast arm, on arrays only (see :func:`_stage_fast`): the same
-    operations in the same order.  ``xc``, ``xs``, ``k1`` .. ``k4`` are (2N,) arrays and
+    operations in the same order.  (One function for both kinds of arm, taking the arm
+    record and branching to the general dynamics, measured 25 % slower a run, so the
+    general arms keep :func:`_interval`.)  ``xc``, ``xs``, ``k1`` .. ``k4`` are (2N,) arrays and
     ``xcq``/``xcd`` .. their halves (views made once by the caller); ``xn`` receives the
     state where a failure happened."""
     m = xc.shape[0]
@@ -517,7 +521,7 @@ def advance(ad, dd, x, t0, h, nsub, u_hold, kdel, kdeld, cont, max_state):
                         rows_own[0])  # fmt: skip
         stt, comp, steps = _interval(ad, dd, ws_own, tau_own, rows_own, xc_own, t0, h, nsub,
                                      u_hold, kdel, kdeld, cont, max_state, ok1)  # fmt: skip
-    _keep(ws_own, tau_own, rows_own, xc_own, xc_own)
+    _keep(ws_own, tau_own, rows_own, xc_own)
     if stt == OK:
         return xc_own, stt, comp, steps, xc_own.copy()
     return rows_own[6].copy(), stt, comp, steps, xc_own
@@ -762,8 +766,7 @@ def run_samples(
             t_fail = (k * nsub + steps + 1) * (Ts / nsub)  # from integers, like t_k
             break
         cur = 1 - cur
-    _keep(ws_own, tau_own, rows_own, u_hold_own, xc_own)
-    _keep(O_own, diag_own, S_own, S_own, S_own)
+    _keep(ws_own, tau_own, rows_own, u_hold_own, xc_own, O_own, diag_own, S_own)
     s_out = S_own[cur].copy()
     # the state after the last applied sample; on failure the last good state (the start
     # of the failing sub-step, or x_k when the sample itself failed) is x_fail
