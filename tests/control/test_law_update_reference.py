@@ -86,3 +86,78 @@ def test_update_equals_vector_form(case1, law, rule, rng):
         np.testing.assert_allclose(diag[2 * n : 3 * n], est_ref, rtol=1e-12, atol=1e-14)
         np.testing.assert_allclose(diag[4 * n : 5 * n], nrm_ref, rtol=1e-12, atol=1e-14)
         np.testing.assert_allclose(s_new, s_ref, rtol=1e-12, atol=1e-14)
+
+
+def _random_sample(rng, cd, arm):
+    n, N, P = cd.n, arm.N, cd.centers.shape[0]
+    q = np.concatenate([rng.uniform(-0.3, 0.3, n), rng.normal(0, 0.01, N - n)])
+    qd = rng.normal(0, 0.5, N)
+    yr, ydr, yddr = (rng.normal(0, 0.2, n) for _ in range(3))
+    s = np.concatenate([rng.normal(0, 0.3, n), rng.normal(0, 0.5, P * n), np.zeros(n)])
+    return q, qd, yr, ydr, yddr, s
+
+
+@pytest.mark.parametrize(
+    "links, centers",
+    [(1, "grid3"), (3, "grid3"), (2, "random"), (2, "grid2")],
+)
+def test_update_equals_vector_form_other_networks(links, centers, rng):
+    """The general path (n != 2) and the direct RBF (centres that are no grid), and the
+    factorised RBF on a grid other than {-1, 0, 1}, against the vector form."""
+    from reference.arms import general_params
+
+    from flexarm import FlexibleArm
+    from flexarm.control import NNParams, RBFNetwork, composite_learning
+    from flexarm.control.rbf import grid_centers
+
+    arm = FlexibleArm(general_params(links, 1, damped=True))
+    din = 2 * links
+    if centers == "random":
+        c = rng.uniform(-1.0, 1.0, (30, din))
+    elif centers == "grid2":
+        c = grid_centers(din, levels=(-0.5, 0.7))
+    else:
+        c = "grid3"
+    net = RBFNetwork(n=links, centers=c, width=1.3)
+    ctrl = composite_learning(
+        arm,
+        nn=NNParams(network=net),
+        sample_period=1e-3,
+        alpha=np.zeros(links),
+        k1=5.0,
+        k2=5.0,
+        input_gain="rigid",
+    )
+    cd = ctrl.data
+    assert (cd.grid_levels.size == 0) == (centers == "random")
+    for _ in range(10):
+        q, qd, yr, ydr, yddr, s = _random_sample(rng, cd, arm)
+        u, _ue, _ui, s_new, diag, status = py_update(cd, arm.data, q, qd, yr, ydr, yddr, s)
+        assert status == 0
+        u_ref, est_ref, nrm_ref, s_ref = reference_update(cd, arm, q, qd, yr, ydr, yddr, s)
+        n = links
+        np.testing.assert_allclose(u, u_ref, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(diag[2 * n : 3 * n], est_ref, rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(diag[4 * n : 5 * n], nrm_ref, rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(s_new, s_ref, rtol=1e-12, atol=1e-14)
+
+
+def test_grid_rbf_equals_the_direct_rbf_to_round_off(case1, rng, figures):
+    """The factorised grid RBF (the default) against the direct evaluation of the same
+    centres (the law with its grid levels removed): equal to a few units in the last
+    place, not bitwise (exp of a sum against a product of exps)."""
+    arm = case1.arm
+    cd = case1.controllers["composite"].data
+    assert cd.grid_levels.shape == (4, 3)
+    direct = cd._replace(grid_levels=np.zeros((0, 0)))
+    worst = 0.0
+    for _ in range(50):
+        q, qd, yr, ydr, yddr, s = _random_sample(rng, cd, arm)
+        a = py_update(cd, arm.data, q, qd, yr, ydr, yddr, s)
+        b = py_update(direct, arm.data, q, qd, yr, ydr, yddr, s)
+        for x, y in zip(a[:5], b[:5], strict=True):
+            scale = max(np.abs(y).max(), 1e-300)
+            err = np.abs(x - y).max() / scale
+            assert err <= 1e-14
+            worst = max(worst, err)
+    figures.worst("grid RBF vs direct RBF, law outputs, max rel", worst)

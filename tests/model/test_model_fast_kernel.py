@@ -96,3 +96,48 @@ def test_ws_kernel_not_positive_definite():
             found += 1
             assert np.isnan(qdd).all()
     assert found > 0  # the branch was reached
+
+
+SIZED = {
+    "1x1": ARMS["1x1"],
+    "2x1": lambda: general_params(2, 1, damped=True),
+    "2x2 paper": ARMS["2x2 paper"],
+    "2x3": ARMS["2x3"],
+    "3x3": ARMS["3x3"],
+}
+
+
+def _core(fn, q, qd, tau, d, ws, qdd):
+    parts = kn.fd_split(ws, d.N, d.ang.shape[0])
+    return fn(q, qd, tau, d.n, d.ang, d.lp_r, d.lp_c, d.K, d.D, *parts, qdd)
+
+
+@pytest.mark.parametrize("name", SIZED)
+def test_sized_kernel_is_bitwise_the_general_one(name, rng):
+    """fd_core_sized (constant sizes for 2 x 2 and 2 x 1 arms, the general body otherwise)
+    makes the same operations in the same order as fd_core: bitwise the same q̈, also
+    where M is not positive definite (False and NaN)."""
+    arm = flexarm.FlexibleArm(SIZED[name]())
+    d = arm.data
+    ws = kn.fd_workspace(d)
+    for i in range(100):
+        q, qd = random_state(arm, rng)
+        if i % 10 == 9:  # far outside the model's range: M may be indefinite
+            q[arm.n :] *= 300.0
+        tau = rng.normal(0.0, 2.0, arm.n)
+        a, b = np.zeros(arm.N), np.zeros(arm.N)
+        ok_a = _core(kn.fd_core, q, qd, tau, d, ws, a)
+        ok_b = _core(kn.fd_core_sized, q, qd, tau, d, ws, b)
+        assert ok_a == ok_b
+        np.testing.assert_array_equal(a, b)
+
+
+def test_sized_kernel_reaches_the_indefinite_branch():
+    arm = flexarm.FlexibleArm(ARMS["2x2 paper"]())
+    d = arm.data
+    q = np.zeros(arm.N)
+    q[1] = 2.0
+    q[arm.n :] = 100.0 * np.array([1.0, -1.0, 1.0, -1.0])
+    qdd = np.zeros(arm.N)
+    assert not _core(kn.fd_core_sized, q, np.ones(arm.N), np.ones(2), d, kn.fd_workspace(d), qdd)
+    assert np.isnan(qdd).all()

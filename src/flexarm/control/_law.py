@@ -47,6 +47,7 @@ class BacksteppingData(NamedTuple):
     gamma_z: float
     xi: float
     centers: np.ndarray  # (P, 2n)
+    grid_levels: np.ndarray  # (2n, L) when the centres are the grid of these levels, else (0, 0)
     nn_scale: np.ndarray  # (2n,)
     inv_b2: float
     nn_input: int
@@ -383,6 +384,47 @@ def _clip(ue, ui, lim):
     return ue, tot
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _rbf_into(w, Z, din, centers, levels, inv_b2, TH):
+    """ϑ_p = exp(−‖z − c_p‖²/b²) (eq. 20) into w[TH : TH + P], with the scaled input z in
+    w[Z : Z + din].
+
+    When the centres are the grid of ``levels`` (din, L) in lexicographic order (the
+    last component varies fastest; :func:`flexarm.control.rbf.grid_levels`), the
+    Gaussian factorises: ϑ_p = Π_k exp(−(z_k − c_pk)²/b²), so din·L exponentials and
+    the products replace P exponentials (the paper's 3⁴ grid: 12 instead of 81).  It
+    equals the direct form to round-off (a few units in the last place: the exponential
+    of a sum against the product of the exponentials).  The factors are kept after ϑ
+    in ``w``.
+    """
+    P = centers.shape[0]
+    L = levels.shape[1]
+    if levels.shape[0] == din and L > 0:
+        EF = TH + P  # factor e_kl at EF + k L + l
+        for k in range(din):
+            for l in range(L):
+                dz = w[Z + k] - levels[k, l]
+                w[EF + k * L + l] = np.exp(-(dz * dz) * inv_b2)
+        # ϑ built in place as the prefix products over k: after step k the first L^(k+1)
+        # entries are Π_{k'<=k} e_k'(i_k'), index (i_0 .. i_k) lexicographic
+        for l in range(L):
+            w[TH + l] = w[EF + l]
+        size = L
+        for k in range(1, din):
+            for a in range(size - 1, -1, -1):  # backwards: entry a is read before it is overwritten
+                v = w[TH + a]
+                for l in range(L - 1, -1, -1):
+                    w[TH + a * L + l] = v * w[EF + k * L + l]
+            size *= L
+    else:
+        for p in range(P):
+            acc = 0.0
+            for k in range(din):
+                dz = w[Z + k] - centers[p, k]
+                acc += dz * dz
+            w[TH + p] = np.exp(-acc * inv_b2)
+
+
 @njit(cache=True, nogil=True)
 def update_into(cd, ad, q, qd, yr, ydr, yddr, s, s_new, u, u_ex, u_in, diag):
     """One sample of the law into the caller's arrays; returns the status.
@@ -413,8 +455,9 @@ def update_into(cd, ad, q, qd, yr, ydr, yddr, s, s_new, u, u_ex, u_in, diag):
         for i in range(zo, zo + n):
             s_new[i] = s[i]
     # work: y | ẏ | e1 | e2 | ẋ2d | v | k_d2 e2 | scratch (ẏ − ẏ_r, g, forcing + ẑ) |
-    # z or the forcing (2n) | g (n)
-    w = np.empty(11 * n)
+    # z or the forcing (2n) | g (n) | ϑ (P) | the grid's factors (2n L)
+    nlev = cd.grid_levels.shape[0] * cd.grid_levels.shape[1]
+    w = np.empty(11 * n + P + nlev)
     Y, YD, E1, E2, XD, V, KE, T, Z, G = (
         0,
         n,
@@ -427,6 +470,7 @@ def update_into(cd, ad, q, qd, yr, ydr, yddr, s, s_new, u, u_ex, u_in, diag):
         8 * n,
         10 * n,
     )
+    TH = 11 * n
     EST, DH, NRM, B = 2 * n, 3 * n, 4 * n, 5 * n  # in diag
     for i in range(n):
         # u_in = k_δ δ + k_δ̇ δ̇ ; y = θ + Cδ ; ẏ = θ̇ + Cδ̇
@@ -454,10 +498,9 @@ def update_into(cd, ad, q, qd, yr, ydr, yddr, s, s_new, u, u_ex, u_in, diag):
         din = centers.shape[1]
         for k in range(din):  # scale ⊙ z, once for all centres
             w[Z + k] = scale[k] * w[Z + k]
-        # One pass over the centres: ϑ_p = rbf(z), the estimate ω̂ᵀϑ, the column norms of
-        # ω̂ and the weight update (28) (or its exact rule), with ω̂ = s[n : n + P n]
-        # row-major (P, n).  Each sum is accumulated over p in order, so the values are
-        # those of the separate passes (ϑ, then ω̂ᵀϑ, ...), bitwise.
+        # ϑ = rbf(z) (eq. 20), then one pass over the centres: the estimate ω̂ᵀϑ, the column
+        # norms of ω̂ and the weight update (28) (or its exact rule), with
+        # ω̂ = s[n : n + P n] row-major (P, n).  Each sum is accumulated over p in order.
         for j in range(n):
             diag[EST + j] = 0.0
             diag[NRM + j] = 0.0
@@ -472,22 +515,47 @@ def update_into(cd, ad, q, qd, yr, ydr, yddr, s, s_new, u, u_ex, u_in, diag):
         else:
             ca, cb, cc = 1.0, cd.Ts * cd.gamma, 0.0  # wo + tg ϑ g
             rule = 2
-        for p in range(P):
-            acc = 0.0
-            for k in range(din):
-                dz = w[Z + k] - centers[p, k]
-                acc += dz * dz
-            th = np.exp(-acc * inv_b2)
-            for j in range(n):
-                wo = s[n + p * n + j]
-                diag[EST + j] += wo * th
-                diag[NRM + j] += wo * wo
+        _rbf_into(w, Z, din, centers, cd.grid_levels, inv_b2, TH)
+        if n == 2:  # the sums in registers (through diag they are a store-load chain)
+            g0, g1 = w[G], w[G + 1]
+            e0 = 0.0
+            e1 = 0.0
+            r0 = 0.0
+            r1 = 0.0
+            for p in range(P):
+                th = w[TH + p]
+                wo0 = s[n + 2 * p]
+                wo1 = s[n + 2 * p + 1]
+                e0 += wo0 * th
+                e1 += wo1 * th
+                r0 += wo0 * wo0
+                r1 += wo1 * wo1
                 if rule == 0:
-                    s_new[n + p * n + j] = wo + cb * (th * w[G + j] - cc * wo)
+                    s_new[n + 2 * p] = wo0 + cb * (th * g0 - cc * wo0)
+                    s_new[n + 2 * p + 1] = wo1 + cb * (th * g1 - cc * wo1)
                 elif rule == 1:
-                    s_new[n + p * n + j] = ca * wo + cb * (th * w[G + j])
+                    s_new[n + 2 * p] = ca * wo0 + cb * (th * g0)
+                    s_new[n + 2 * p + 1] = ca * wo1 + cb * (th * g1)
                 else:
-                    s_new[n + p * n + j] = wo + cb * (th * w[G + j])
+                    s_new[n + 2 * p] = wo0 + cb * (th * g0)
+                    s_new[n + 2 * p + 1] = wo1 + cb * (th * g1)
+            diag[EST] += e0
+            diag[EST + 1] += e1
+            diag[NRM] += r0
+            diag[NRM + 1] += r1
+        else:
+            for p in range(P):
+                th = w[TH + p]
+                for j in range(n):
+                    wo = s[n + p * n + j]
+                    diag[EST + j] += wo * th
+                    diag[NRM + j] += wo * wo
+                    if rule == 0:
+                        s_new[n + p * n + j] = wo + cb * (th * w[G + j] - cc * wo)
+                    elif rule == 1:
+                        s_new[n + p * n + j] = ca * wo + cb * (th * w[G + j])
+                    else:
+                        s_new[n + p * n + j] = wo + cb * (th * w[G + j])
         for j in range(n):
             diag[NRM + j] = np.sqrt(diag[NRM + j])
         for i in range(n):

@@ -30,7 +30,14 @@ from . import _law, _pd
 from ._registry import LawSpec, py_init, py_update
 from .base import Controller
 from .internal import InternalGains, check_sampling
-from .rbf import RBFNetwork
+from .rbf import RBFNetwork, grid_levels
+
+
+def _grid_levels(centers) -> np.ndarray:
+    """:func:`grid_levels` as the law stores it: (din, L), or (0, 0) when not a grid."""
+    lv = grid_levels(centers)
+    return np.zeros((0, 0)) if lv is None else np.ascontiguousarray(lv, dtype=float)
+
 
 INPUT_GAINS = ("io", "rigid")
 UIN_MODES = ("sampled", "continuous")
@@ -247,6 +254,7 @@ class BuiltinController(CompiledController):
             gamma_z=float(gz),
             xi=float(xi),
             centers=np.ascontiguousarray(centers),
+            grid_levels=_grid_levels(centers),
             nn_scale=scale,
             inv_b2=float(inv_b2),
             nn_input=nn_in,

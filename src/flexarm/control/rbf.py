@@ -33,6 +33,28 @@ def grid_centers(dim: int, levels=(-1.0, 0.0, 1.0)) -> np.ndarray:
     return np.array(list(itertools.product(levels, repeat=dim)), dtype=float)
 
 
+def grid_levels(centers) -> np.ndarray | None:
+    """The levels (din, L) when ``centers`` (P, din) is exactly the grid of L levels per
+    component in :func:`grid_centers`' order (the last component varying fastest; the
+    levels of each component ascending); None for any other set of centres.
+
+    The compiled law evaluates ϑ on such a grid as a product of per-component factors
+    (din·L exponentials instead of P); other centres are evaluated directly.
+    """
+    c = np.asarray(centers, dtype=float)
+    if c.ndim != 2 or c.shape[0] < 1 or c.shape[1] < 1:
+        return None
+    P, din = c.shape
+    lv = [np.unique(c[:, k]) for k in range(din)]
+    L = lv[0].size
+    if any(x.size != L for x in lv) or L**din != P:
+        return None
+    levels = np.array(lv)
+    if not np.array_equal(c, np.array(list(itertools.product(*levels)), dtype=float)):
+        return None
+    return levels
+
+
 @dataclass(frozen=True)
 class RBFNetwork:
     """Input map, scaling, centres and width of the RBF regressor.

@@ -135,7 +135,7 @@ def _interval(ad, dd, ws, tau, rows, xc, t0, h, nsub, u_hold, kdel, kdeld, cont,
     return stt, comp, steps
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _stage_fast(
     ang,
     lp_r,
@@ -185,7 +185,7 @@ def _stage_fast(
             for j in range(N - n):
                 acc += kdel[i, j] * xq[n + j] + kdeld[i, j] * xd[n + j]
             tau[i] += acc
-    ok = kn.fd_core(xq, xd, tau, n, ang, lp_r, lp_c, K, D, M, A, P, G, F, Fp, W, R, kd)
+    ok = kn.fd_core_sized(xq, xd, tau, n, ang, lp_r, lp_c, K, D, M, A, P, G, F, Fp, W, R, kd)
     for i in range(N):
         kq[i] = xd[i]
     return ok
