@@ -583,6 +583,8 @@ def run_samples(
     ws, tau, rows, xc = _raw(ws_own), _raw(tau_own), _raw(rows_own), _raw(xc_own)
     mask, kdel, kdeld = _raw(dd.mask), _raw(cd.k_delta), _raw(cd.k_delta_dot)
     Xr, Ur, YRr, YRDr, FDr, DIAGr = _raw(X), _raw(U), _raw(YR), _raw(YRD), _raw(FD), _raw(DIAG)
+    TRUEr = _raw(TRUE)
+    nt = TRUE.shape[1]
     # the law and the arm as records of uncounted views (a law returns new arrays)
     cdr, adr = _uncounted(cd), _uncounted(ad)
     # the fast arm's arrays (see _stage_fast)
@@ -626,7 +628,8 @@ def run_samples(
         ref_eval_into(rd, k, t, R)
         for i in range(m):
             Xr[k, i] = xc[i]
-        fdv = dd.offset + dd.amplitude * np.sin(dd.omega * t + dd.phase)  # dist_eval
+        # dist_eval (a zero amplitude skips the sine, as in _stage_fast)
+        fdv = off + amp * np.sin(om * t + ph) if amp != 0.0 else off
         for i in range(n):
             FDr[k, i] = mask[i] * fdv
         if not _finite3(yr, ydr, yddr):
@@ -686,8 +689,10 @@ def run_samples(
             ok1 = _rhs_into(
                 ad, dd, ws_own, tau_own, xc_own, t, u_hold, kdel, kdeld, cont, rows_own[0]
             )
-        if TRUE.shape[1] > 0 and ok1:
-            TRUE[k] = law_truth(cdr, k1[N:], u_ex, diag)
+        if nt > 0 and ok1:
+            tr = law_truth(cdr, k1[N:], u_ex, diag)
+            for i in range(nt):
+                TRUEr[k, i] = tr[i]
         if k == k_end:
             break
         if fast:
