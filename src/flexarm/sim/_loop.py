@@ -31,8 +31,7 @@ OK = st.OK
 
 # Reference counting (see flexarm._nbutil): the sample loop works on views without a
 # reference count of buffers made once per call, and the fast arm's plant step
-# (_stage_fast, _interval_fast) takes those views as plain array arguments, so that no
-# atomic count is paid per sample on the plant side.
+# (_stage_fast, _interval_fast) takes those views as plain array arguments.
 
 
 @njit(cache=True, nogil=True)
@@ -169,9 +168,11 @@ def _stage_fast(
     """:func:`_rhs_into` for a fast arm (``ArmData.fast`` without gravity) on arrays only:
     [kq; kd] = [q̇; q̈] at (t, [xq; xd]).  The kernel workspace comes split (``M`` ..
     ``R``, :func:`kn.fd_split`) and the state halves as views made once: it makes no
-    view and allocates nothing.  numba still counts its array arguments (it calls
-    :func:`kn.fd_core`), so callers pass views without a count (flexarm._nbutil.raw),
-    for which a count is a null test."""
+    view and allocates nothing.  It is compiled into its callers (the loop's first stage
+    of a sample, :func:`advance`); the kernel it calls is a leaf function of its own
+    (:func:`kn.fd_core_sized`).  Callers pass views without a reference count
+    (flexarm._nbutil.raw), for which a count is a null test.  The remaining stages of a
+    sample run in :func:`_interval_fast`."""
     n = tau.shape[0]
     N = xq.shape[0]
     # dist_eval, inline (a zero amplitude skips the sine: off + 0·sin = off, up to the
@@ -191,209 +192,87 @@ def _stage_fast(
     return ok
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
-def _interval_fast(
-    ang,
-    lp_r,
-    lp_c,
-    K,
-    D,
-    M,
-    A,
-    P,
-    G,
-    F,
-    Fp,
-    W,
-    R,
-    off,
-    amp,
-    om,
-    ph,
-    mask,
-    tau,
-    kdel,
-    kdeld,
-    cont,
-    xc,
-    xcq,
-    xcd,
-    xs,
-    xsq,
-    xsd,
-    xn,
-    acc,
-    k1,
-    k1q,
-    k1d,
-    k2,
-    k2q,
-    k2d,
-    k3,
-    k3q,
-    k3d,
-    k4,
-    k4q,
-    k4d,
-    t0,
-    h,
-    nsub,
-    u_hold,
-    max_state,
-    ok1,
-):
-    """:func:`_interval` for a fast arm, on arrays only (see :func:`_stage_fast`): the same
-    operations in the same order.  (One function for both kinds of arm, taking the arm
-    record and branching to the general dynamics, measured 25 % slower a run, so the
-    general arms keep :func:`_interval`.)  ``xc``, ``xs``, ``k1`` .. ``k4`` are (2N,) arrays and
-    ``xcq``/``xcd`` .. their halves (views made once by the caller); ``xn`` receives the
-    state where a failure happened."""
-    m = xc.shape[0]
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _interval_body(N, na, armt, wst, dist, mask, tau, kdel, kdeld, cont, rowst, t0, h, nsub,
+                   u_hold, max_state, ok1):  # fmt: skip
+    """:func:`_interval` for a fast arm (``ArmData.fast`` without gravity), with
+    N = xc.shape[0] // 2 and na = ang.shape[0] given: the same operations in the same
+    order, on arrays only (raw views, made once by the caller).
+
+    The four RK4 stages are one loop around one copy of the kernel's body
+    (:func:`kn._fd_body`, compiled in), which selects the stage's input state, time and
+    output row.  Compiled into :func:`_interval_2x2` and its siblings with constant
+    sizes, it makes no function call at all: 10 % less time a run than calling
+    :func:`_stage_fast` four times (each call passes about 20 arrays, 7 words each, and
+    numba counts references to them).  Tuples of arrays keep the argument count under
+    the 30 that numba's inliner accepts.  ``rowst`` = (xc, xs, xn, acc, k1, k2, k3, k4),
+    (2N,) each; ``xn`` receives the state where a failure happened.
+    """
+    ang, lp_r, lp_c, K, D = armt
+    M, A, P, G, F, Fp, W, R = wst
+    off, amp, om, ph = dist
+    xc, xs, xn, acc, k1, k2, k3, k4 = rowst
+    n = tau.shape[0]
+    m = 2 * N
     stt = OK
     comp = -1
     steps = 0
     while steps < nsub:
         ts = t0 + steps * h
+        failed = False
+        first = 1
         if steps > 0:
-            ok1 = _stage_fast(
-                ang,
-                lp_r,
-                lp_c,
-                K,
-                D,
-                M,
-                A,
-                P,
-                G,
-                F,
-                Fp,
-                W,
-                R,
-                off,
-                amp,
-                om,
-                ph,
-                mask,
-                tau,
-                kdel,
-                kdeld,
-                cont,
-                ts,
-                u_hold,
-                xcq,
-                xcd,
-                k1q,
-                k1d,
-            )
-        if not ok1:
+            first = 0
+        elif not ok1:
             stt = _stage_status(xc)
             for i in range(m):
                 xn[i] = xc[i]
             break
-        for i in range(m):
-            xs[i] = xc[i] + 0.5 * h * k1[i]
-        ok = _stage_fast(
-            ang,
-            lp_r,
-            lp_c,
-            K,
-            D,
-            M,
-            A,
-            P,
-            G,
-            F,
-            Fp,
-            W,
-            R,
-            off,
-            amp,
-            om,
-            ph,
-            mask,
-            tau,
-            kdel,
-            kdeld,
-            cont,
-            ts + 0.5 * h,
-            u_hold,
-            xsq,
-            xsd,
-            k2q,
-            k2d,
-        )
-        if ok:
-            for i in range(m):
-                xs[i] = xc[i] + 0.5 * h * k2[i]
-                acc[i] = k1[i] + 2.0 * k2[i]
-            ok = _stage_fast(
-                ang,
-                lp_r,
-                lp_c,
-                K,
-                D,
-                M,
-                A,
-                P,
-                G,
-                F,
-                Fp,
-                W,
-                R,
-                off,
-                amp,
-                om,
-                ph,
-                mask,
-                tau,
-                kdel,
-                kdeld,
-                cont,
-                ts + 0.5 * h,
-                u_hold,
-                xsq,
-                xsd,
-                k3q,
-                k3d,
-            )
-            if ok:
+        for sg in range(first, 4):
+            if sg == 0:
+                xin = xc
+                tt = ts
+                kout = k1
+            elif sg == 1:
+                for i in range(m):
+                    xs[i] = xc[i] + 0.5 * h * k1[i]
+                xin = xs
+                tt = ts + 0.5 * h
+                kout = k2
+            elif sg == 2:
+                for i in range(m):
+                    xs[i] = xc[i] + 0.5 * h * k2[i]
+                    acc[i] = k1[i] + 2.0 * k2[i]
+                xin = xs
+                tt = ts + 0.5 * h
+                kout = k3
+            else:
                 for i in range(m):
                     xs[i] = xc[i] + h * k3[i]
                     acc[i] += 2.0 * k3[i]
-                ok = _stage_fast(
-                    ang,
-                    lp_r,
-                    lp_c,
-                    K,
-                    D,
-                    M,
-                    A,
-                    P,
-                    G,
-                    F,
-                    Fp,
-                    W,
-                    R,
-                    off,
-                    amp,
-                    om,
-                    ph,
-                    mask,
-                    tau,
-                    kdel,
-                    kdeld,
-                    cont,
-                    ts + h,
-                    u_hold,
-                    xsq,
-                    xsd,
-                    k4q,
-                    k4d,
-                )
-        if not ok:
-            stt = _stage_status(xs)
-            for i in range(m):
-                xn[i] = xc[i]
+                xin = xs
+                tt = ts + h
+                kout = k4
+            fd = off + amp * np.sin(om * tt + ph) if amp != 0.0 else off
+            for i in range(n):
+                tau[i] = u_hold[i] + mask[i] * fd
+            if cont:
+                for i in range(n):
+                    a = 0.0
+                    for j in range(N - n):
+                        a += kdel[i, j] * xin[n + j] + kdeld[i, j] * xin[N + n + j]
+                    tau[i] += a
+            ok = kn._fd_body(N, na, xin[:N], xin[N:], tau, n, ang, lp_r, lp_c, K, D, M, A, P,
+                             G, F, Fp, W, R, kout[N:])  # fmt: skip
+            for i in range(N):
+                kout[i] = xin[N + i]
+            if not ok:
+                stt = _stage_status(xin)
+                for i in range(m):
+                    xn[i] = xc[i]
+                failed = True
+                break
+        if failed:
             break
         for i in range(m):
             xn[i] = xc[i] + (h / 6.0) * (acc[i] + k4[i])
@@ -406,22 +285,68 @@ def _interval_fast(
     return stt, comp, steps
 
 
+@njit(cache=True, nogil=True, error_model="numpy")
+def _interval_2x2(armt, wst, dist, mask, tau, kdel, kdeld, cont, rowst, t0, h, nsub, u_hold,
+                  max_state, ok1):  # fmt: skip
+    """:func:`_interval_body` for N = 6, n = 2 (the paper arm: two links, four modes)."""
+    return _interval_body(6, 1, armt, wst, dist, mask, tau, kdel, kdeld, cont, rowst, t0, h,
+                          nsub, u_hold, max_state, ok1)  # fmt: skip
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _interval_2x1(armt, wst, dist, mask, tau, kdel, kdeld, cont, rowst, t0, h, nsub, u_hold,
+                  max_state, ok1):  # fmt: skip
+    """:func:`_interval_body` for N = 4, n = 2 (two links, two modes)."""
+    return _interval_body(4, 1, armt, wst, dist, mask, tau, kdel, kdeld, cont, rowst, t0, h,
+                          nsub, u_hold, max_state, ok1)  # fmt: skip
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _interval_any(armt, wst, dist, mask, tau, kdel, kdeld, cont, rowst, t0, h, nsub, u_hold,
+                  max_state, ok1):  # fmt: skip
+    """:func:`_interval_body` for any fast arm (sizes read at run time)."""
+    return _interval_body(rowst[0].shape[0] // 2, armt[0].shape[0], armt, wst, dist, mask, tau,
+                          kdel, kdeld, cont, rowst, t0, h, nsub, u_hold, max_state,
+                          ok1)  # fmt: skip
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _interval_fast(armt, wst, dist, mask, tau, kdel, kdeld, cont, rowst, t0, h, nsub, u_hold,
+                   max_state, ok1):  # fmt: skip
+    """The RK4 sub-steps of one sample interval for a fast arm: (status, component, steps).
+
+    Dispatches on the arm's shape to the constant-size :func:`_interval_body` (the shapes
+    of :func:`kn.fd_core_sized`) or the general one; all three are bitwise the same.
+    """
+    N = rowst[0].shape[0] // 2
+    n = tau.shape[0]
+    if n == 2 and armt[0].shape[0] == 1 and N == 6:
+        return _interval_2x2(armt, wst, dist, mask, tau, kdel, kdeld, cont, rowst, t0, h, nsub,
+                             u_hold, max_state, ok1)  # fmt: skip
+    if n == 2 and armt[0].shape[0] == 1 and N == 4:
+        return _interval_2x1(armt, wst, dist, mask, tau, kdel, kdeld, cont, rowst, t0, h, nsub,
+                             u_hold, max_state, ok1)  # fmt: skip
+    return _interval_any(armt, wst, dist, mask, tau, kdel, kdeld, cont, rowst, t0, h, nsub,
+                         u_hold, max_state, ok1)  # fmt: skip
+
+
 @njit(cache=True, nogil=True, inline="always")
 def _fast_views(ad, dd, ws, rows, xc):
     """What :func:`_stage_fast` and :func:`_interval_fast` take, from raw views of a loop's
     buffers: the plant's arrays (as raw views), the split kernel workspace, the
-    disturbance's scalars, the seven state rows and the halves of xc, xs and k1..k4."""
+    disturbance's scalars, the seven state rows and the halves of xc and k1 (the first
+    stage's input and output)."""
     N = ad.N
     ang, lp_r, lp_c, K, D = _raw(ad.ang), _raw(ad.lp_r), _raw(ad.lp_c), _raw(ad.K), _raw(ad.D)
     M, A, P, G, F, Fp, W, R = kn.fd_split(ws, N, ang.shape[0])
     k1, k2, k3, k4 = rows[0], rows[1], rows[2], rows[3]
     xs, acc, xn = rows[4], rows[5], rows[6]
     return (ang, lp_r, lp_c, K, D, M, A, P, G, F, Fp, W, R, dd.offset, dd.amplitude,
-            dd.omega, dd.phase, k1, k2, k3, k4, xs, acc, xn, xc[:N], xc[N:], xs[:N], xs[N:],
-            k1[:N], k1[N:], k2[:N], k2[N:], k3[:N], k3[N:], k4[:N], k4[N:])  # fmt: skip
+            dd.omega, dd.phase, k1, k2, k3, k4, xs, acc, xn, xc[:N], xc[N:], k1[:N],
+            k1[N:])  # fmt: skip
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _stage_status(xs):
     """Why a stage's forward dynamics failed: its state overflowed, or M is not PD there."""
     for i in range(xs.shape[0]):
@@ -430,7 +355,7 @@ def _stage_status(xs):
     return st.MASS_NOT_PD
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def check_state(x, max_state):
     """(status, component) of a state: non-finite or beyond max_state."""
     worst = -1
@@ -461,54 +386,21 @@ def advance(ad, dd, x, t0, h, nsub, u_hold, kdel, kdeld, cont, max_state):
         ws, tau, rows, xc = _raw(ws_own), _raw(tau_own), _raw(rows_own), _raw(xc_own)
         mask, kd0, kd1, uh = _raw(dd.mask), _raw(kdel), _raw(kdeld), _raw(u_hold)
         (ang, lp_r, lp_c, K, D, M, A, P, G, F, Fp, W, R, off, amp, om, ph, k1, k2, k3, k4, xs,
-         acc, xn, xcq, xcd, xsq, xsd, k1q, k1d, k2q, k2d, k3q, k3d, k4q, k4d) = _fast_views(
+         acc, xn, xcq, xcd, k1q, k1d) = _fast_views(
             ad, dd, ws, rows, xc
         )  # fmt: skip
         ok1 = _stage_fast(ang, lp_r, lp_c, K, D, M, A, P, G, F, Fp, W, R, off, amp, om, ph,
                           mask, tau, kd0, kd1, cont, t0, uh, xcq, xcd, k1q, k1d)  # fmt: skip
         stt, comp, steps = _interval_fast(
-            ang,
-            lp_r,
-            lp_c,
-            K,
-            D,
-            M,
-            A,
-            P,
-            G,
-            F,
-            Fp,
-            W,
-            R,
-            off,
-            amp,
-            om,
-            ph,
+            (ang, lp_r, lp_c, K, D),
+            (M, A, P, G, F, Fp, W, R),
+            (off, amp, om, ph),
             mask,
             tau,
             kd0,
             kd1,
             cont,
-            xc,
-            xcq,
-            xcd,
-            xs,
-            xsq,
-            xsd,
-            xn,
-            acc,
-            k1,
-            k1q,
-            k1d,
-            k2,
-            k2q,
-            k2d,
-            k3,
-            k3q,
-            k3d,
-            k4,
-            k4q,
-            k4d,
+            (xc, xs, xn, acc, k1, k2, k3, k4),
             t0,
             h,
             nsub,
@@ -590,7 +482,7 @@ def run_samples(
     # the fast arm's arrays (see _stage_fast)
     fast = ad.fast and ad.gravity == 0.0
     (ang, lp_r, lp_c, K, D, M, A, P, G, F, Fp, W, Rr, off, amp, om, ph, k1, k2, k3, k4, xs,
-     acc, xn, xcq, xcd, xsq, xsd, k1q, k1d, k2q, k2d, k3q, k3d, k4q, k4d) = _fast_views(
+     acc, xn, xcq, xcd, k1q, k1d) = _fast_views(
         ad, dd, ws, rows, xc
     )  # fmt: skip
     status = OK
@@ -697,48 +589,15 @@ def run_samples(
             break
         if fast:
             stt, c, steps = _interval_fast(
-                ang,
-                lp_r,
-                lp_c,
-                K,
-                D,
-                M,
-                A,
-                P,
-                G,
-                F,
-                Fp,
-                W,
-                Rr,
-                off,
-                amp,
-                om,
-                ph,
+                (ang, lp_r, lp_c, K, D),
+                (M, A, P, G, F, Fp, W, Rr),
+                (off, amp, om, ph),
                 mask,
                 tau,
                 kdel,
                 kdeld,
                 cont,
-                xc,
-                xcq,
-                xcd,
-                xs,
-                xsq,
-                xsd,
-                xn,
-                acc,
-                k1,
-                k1q,
-                k1d,
-                k2,
-                k2q,
-                k2d,
-                k3,
-                k3q,
-                k3d,
-                k4,
-                k4q,
-                k4d,
+                (xc, xs, xn, acc, k1, k2, k3, k4),
                 t,
                 h,
                 nsub,
