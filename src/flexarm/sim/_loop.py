@@ -468,8 +468,9 @@ def run_samples(
     h = Ts / nsub
     cont = cd.uin_continuous
     # Buffers, made once.  What the sample loop touches is a view without a reference
-    # count (_raw) of an owner kept alive to the end of this function; the law gets
-    # ordinary arrays (a law may keep what it is given in what it returns).
+    # count (_raw) of an owner kept alive to the end of this function.  The law gets such
+    # views too: whatever it returns is copied into the loop's rows before the next
+    # sample, so a returned view of an input is never kept.
     ws_own, tau_own, rows_own = _workspace(ad)
     xc_own = x.copy()
     ws, tau, rows, xc = _raw(ws_own), _raw(tau_own), _raw(rows_own), _raw(xc_own)
@@ -490,11 +491,12 @@ def run_samples(
     k_end = k0 + nk
     k_last = k_end if final else k_end - 1
     t_fail = np.nan
-    # per-sample inputs of the law, refilled in place (the law is pure: it keeps no
-    # reference to them and returns new arrays)
-    q = np.empty(N)
-    qd = np.empty(N)
-    R = np.empty((3, n))
+    # per-sample inputs of the law, refilled in place (views without a count: each use
+    # of a counted array in the law would be an atomic increment and decrement)
+    q_own = np.empty(N)
+    qd_own = np.empty(N)
+    R_own = np.empty((3, n))
+    q, qd, R = _raw(q_own), _raw(qd_own), _raw(R_own)
     yr, ydr, yddr = R[0], R[1], R[2]
     u_hold_own = np.empty(n)
     u_hold = _raw(u_hold_own)
@@ -630,7 +632,8 @@ def run_samples(
             t_fail = (k * nsub + steps + 1) * (Ts / nsub)  # from integers, like t_k
             break
         cur = 1 - cur
-    _keep(ws_own, tau_own, rows_own, u_hold_own, xc_own, O_own, diag_own, S_own)
+    _keep(ws_own, tau_own, rows_own, u_hold_own, xc_own, O_own, diag_own, S_own, q_own, qd_own,
+          R_own)  # fmt: skip
     s_out = S_own[cur].copy()
     # the state after the last applied sample; on failure the last good state (the start
     # of the failing sub-step, or x_k when the sample itself failed) is x_fail
