@@ -469,8 +469,8 @@ def run_samples(
     cont = cd.uin_continuous
     # Buffers, made once.  What the sample loop touches is a view without a reference
     # count (_raw) of an owner kept alive to the end of this function.  The law gets such
-    # views too: whatever it returns is copied into the loop's rows before the next
-    # sample, so a returned view of an input is never kept.
+    # views too (it returns new arrays, docs/architecture.md, and whatever it returns is
+    # copied into the loop's rows before the next sample).
     ws_own, tau_own, rows_own = _workspace(ad)
     xc_own = x.copy()
     ws, tau, rows, xc = _raw(ws_own), _raw(tau_own), _raw(rows_own), _raw(xc_own)
