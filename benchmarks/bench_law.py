@@ -73,6 +73,9 @@ def main(argv=None) -> int:
 
     stage = getattr(_loop, "_stage_fast", None)  # the loop's plant step (newer checkouts)
     if stage is not None:
+        import inspect
+
+        tupled = len(inspect.signature(stage.py_func).parameters) == 14
         from flexarm._nbutil import raw  # the loop passes views without a reference count
 
         @njit(nogil=True)
@@ -92,8 +95,13 @@ def main(argv=None) -> int:
             tau, ur = raw(tau_own), raw(u)
             acc = 0.0
             for _ in range(count):
-                ok = stage(ang, lp_r, lp_c, K, D, M, A, P, G, F, Fp, W, R, off, amp, om, ph,
-                           mask, tau, kd0, kd0, False, 0.0, ur, xq, xd, kq, kd)  # fmt: skip
+                if tupled:  # the arrays grouped in tuples (this checkout)
+                    ok = stage((ang, lp_r, lp_c, K, D), (M, A, P, G, F, Fp, W, R),
+                               (off, amp, om, ph), mask, tau, kd0, kd0, False, 0.0, ur, xq, xd,
+                               kq, kd)  # fmt: skip
+                else:  # one argument per array (earlier checkouts)
+                    ok = stage(ang, lp_r, lp_c, K, D, M, A, P, G, F, Fp, W, R, off, amp, om, ph,
+                               mask, tau, kd0, kd0, False, 0.0, ur, xq, xd, kq, kd)  # fmt: skip
                 acc += kd[N - 1] + ok
             return acc + ws_own[0] + own[0, 0] + tau_own[0]
 

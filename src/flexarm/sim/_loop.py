@@ -134,50 +134,22 @@ def _interval(ad, dd, ws, tau, rows, xc, t0, h, nsub, u_hold, kdel, kdeld, cont,
     return stt, comp, steps
 
 
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _stage_fast(
-    ang,
-    lp_r,
-    lp_c,
-    K,
-    D,
-    M,
-    A,
-    P,
-    G,
-    F,
-    Fp,
-    W,
-    R,
-    off,
-    amp,
-    om,
-    ph,
-    mask,
-    tau,
-    kdel,
-    kdeld,
-    cont,
-    t,
-    u_hold,
-    xq,
-    xd,
-    kq,
-    kd,
-):
-    """:func:`_rhs_into` for a fast arm (``ArmData.fast`` without gravity) on arrays only:
-    [kq; kd] = [q̇; q̈] at (t, [xq; xd]).  The kernel workspace comes split (``M`` ..
-    ``R``, :func:`kn.fd_split`) and the state halves as views made once: it makes no
-    view and allocates nothing.  It is compiled into its callers (the loop's first stage
-    of a sample, :func:`advance`); the kernel it calls is a leaf function of its own
-    (:func:`kn.fd_core_sized`).  Callers pass views without a reference count
-    (flexarm._nbutil.raw), for which a count is a null test.  The remaining stages of a
-    sample run in :func:`_interval_fast`."""
+@njit(cache=True, nogil=True, inline="always")
+def _dist_value(dist, t):
+    """f_d(t) of the disturbance's scalars ``dist`` = (offset, amplitude, ω, phase), as
+    :func:`dist_eval`; a zero amplitude skips the sine (off + 0·sin = off, up to the sign
+    of a zero offset)."""
+    off, amp, om, ph = dist
+    return off + amp * np.sin(om * t + ph) if amp != 0.0 else off
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _joint_torque(dist, mask, kdel, kdeld, cont, t, u_hold, xq, xd, tau):
+    """τ = u_hold + f_d(t) on the masked joints (+ continuous u_in = k_δ δ + k_δ̇ δ̇ at the
+    state [xq; xd] when ``cont``), into ``tau``."""
     n = tau.shape[0]
     N = xq.shape[0]
-    # dist_eval, inline (a zero amplitude skips the sine: off + 0·sin = off, up to the
-    # sign of a zero offset)
-    fd = off + amp * np.sin(om * t + ph) if amp != 0.0 else off
+    fd = _dist_value(dist, t)
     for i in range(n):
         tau[i] = u_hold[i] + mask[i] * fd
     if cont:
@@ -186,8 +158,24 @@ def _stage_fast(
             for j in range(N - n):
                 acc += kdel[i, j] * xq[n + j] + kdeld[i, j] * xd[n + j]
             tau[i] += acc
-    ok = kn.fd_core_sized(xq, xd, tau, n, ang, lp_r, lp_c, K, D, M, A, P, G, F, Fp, W, R, kd)
-    for i in range(N):
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _stage_fast(armt, wst, dist, mask, tau, kdel, kdeld, cont, t, u_hold, xq, xd, kq, kd):
+    """:func:`_rhs_into` for a fast arm (``ArmData.fast`` without gravity) on arrays only:
+    [kq; kd] = [q̇; q̈] at (t, [xq; xd]).  ``armt`` = (ang, lp_r, lp_c, K, D), ``wst`` the
+    kernel workspace split by :func:`kn.fd_split`, ``dist`` the disturbance's scalars; the
+    state halves are views made once: it makes no view and allocates nothing.  It is
+    compiled into its callers (the loop's first stage of a sample, :func:`advance`); the
+    kernel it calls is a leaf function of its own (:func:`kn.fd_core_sized`).  Callers pass
+    views without a reference count (flexarm._nbutil.raw), for which a count is a null
+    test.  The remaining stages of a sample run in :func:`_interval_fast`."""
+    ang, lp_r, lp_c, K, D = armt
+    M, A, P, G, F, Fp, W, R = wst
+    _joint_torque(dist, mask, kdel, kdeld, cont, t, u_hold, xq, xd, tau)
+    ok = kn.fd_core_sized(xq, xd, tau, tau.shape[0], ang, lp_r, lp_c, K, D, M, A, P, G, F,
+                          Fp, W, R, kd)  # fmt: skip
+    for i in range(xq.shape[0]):
         kq[i] = xd[i]
     return ok
 
@@ -210,7 +198,6 @@ def _interval_body(N, na, armt, wst, dist, mask, tau, kdel, kdeld, cont, rowst, 
     """
     ang, lp_r, lp_c, K, D = armt
     M, A, P, G, F, Fp, W, R = wst
-    off, amp, om, ph = dist
     xc, xs, xn, acc, k1, k2, k3, k4 = rowst
     n = tau.shape[0]
     m = 2 * N
@@ -253,15 +240,7 @@ def _interval_body(N, na, armt, wst, dist, mask, tau, kdel, kdeld, cont, rowst, 
                 xin = xs
                 tt = ts + h
                 kout = k4
-            fd = off + amp * np.sin(om * tt + ph) if amp != 0.0 else off
-            for i in range(n):
-                tau[i] = u_hold[i] + mask[i] * fd
-            if cont:
-                for i in range(n):
-                    a = 0.0
-                    for j in range(N - n):
-                        a += kdel[i, j] * xin[n + j] + kdeld[i, j] * xin[N + n + j]
-                    tau[i] += a
+            _joint_torque(dist, mask, kdel, kdeld, cont, tt, u_hold, xin[:N], xin[N:], tau)
             ok = kn._fd_body(N, na, xin[:N], xin[N:], tau, n, ang, lp_r, lp_c, K, D, M, A, P,
                              G, F, Fp, W, R, kout[N:])  # fmt: skip
             for i in range(N):
@@ -389,7 +368,7 @@ def advance(ad, dd, x, t0, h, nsub, u_hold, kdel, kdeld, cont, max_state):
          acc, xn, xcq, xcd, k1q, k1d) = _fast_views(
             ad, dd, ws, rows, xc
         )  # fmt: skip
-        ok1 = _stage_fast(ang, lp_r, lp_c, K, D, M, A, P, G, F, Fp, W, R, off, amp, om, ph,
+        ok1 = _stage_fast((ang, lp_r, lp_c, K, D), (M, A, P, G, F, Fp, W, R), (off, amp, om, ph),
                           mask, tau, kd0, kd1, cont, t0, uh, xcq, xcd, k1q, k1d)  # fmt: skip
         stt, comp, steps = _interval_fast(
             (ang, lp_r, lp_c, K, D),
@@ -522,8 +501,7 @@ def run_samples(
         ref_eval_into(rd, k, t, R)
         for i in range(m):
             Xr[k, i] = xc[i]
-        # dist_eval (a zero amplitude skips the sine, as in _stage_fast)
-        fdv = off + amp * np.sin(om * t + ph) if amp != 0.0 else off
+        fdv = _dist_value((off, amp, om, ph), t)
         for i in range(n):
             FDr[k, i] = mask[i] * fdv
         if not _finite3(yr, ydr, yddr):
@@ -550,23 +528,9 @@ def run_samples(
         # first RK4 stage f(t_k, x_k): q̈ under the applied torque, reused below
         if fast:
             ok1 = _stage_fast(
-                ang,
-                lp_r,
-                lp_c,
-                K,
-                D,
-                M,
-                A,
-                P,
-                G,
-                F,
-                Fp,
-                W,
-                Rr,
-                off,
-                amp,
-                om,
-                ph,
+                (ang, lp_r, lp_c, K, D),
+                (M, A, P, G, F, Fp, W, Rr),
+                (off, amp, om, ph),
                 mask,
                 tau,
                 kdel,
