@@ -711,8 +711,10 @@ def fd_core_sized(q, qd, tau_joint, n, ang, lp_r, lp_c, K, D, M, A, P, G, F, Fp,
     :func:`fd_core` itself.
 
     With constant sizes LLVM unrolls the small loops (the Cholesky factor and solves, the
-    products): 16–19 % less time a call for the 2 x 2-mode paper arm (0.33 → 0.27 µs).  The operations
-    and their order are those of :func:`fd_core`, so the results are bitwise the same.
+    products): 16–19 % less time a call for the 2 x 2-mode paper arm (0.33 → 0.27 µs).
+    The operations and their order are those of :func:`fd_core`, so the results are
+    bitwise the same.  :func:`flexarm.sim._loop._interval_fast` specialises the same
+    shapes.
     Each size is a function of its own with one body: numba prunes the reference counts
     of a leaf function's array arguments, which it does not do once several bodies share
     one function.
