@@ -172,7 +172,7 @@ def _ov_update(cd, ad, q, qd, yr, ydr, yddr, s):
     return _body(f, lambda cd, ad, q, qd, yr, ydr, yddr, s: f(cd, ad, q, qd, yr, ydr, yddr, s))
 
 
-@overload(law_update_into)
+@overload(law_update_into, inline="always")
 def _ov_update_into(cd, ad, q, qd, yr, ydr, yddr, s, s_new, u, u_ex, u_in, diag):
     impl = _impl_for(cd)
     if impl is None:

@@ -11,10 +11,14 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
+import numba
 import numpy as np
 
 from .. import _validation as v
+from .._simd import LANES
+from ..control._registry import is_cacheable
 from ..errors import ParameterError
+from . import _lanes
 from .closed_loop import ClosedLoop
 from .result import SimulationResult
 
@@ -127,11 +131,155 @@ def simulate_batch(
             raise ParameterError(f"simulate_batch: window must have t0 <= t1 (s), got {w.tolist()}")
         window = (float(w[0]), float(w[1]))
 
-    def one(lp: ClosedLoop):
-        res = lp.run(t_final)
-        return res if keep == "all" else summarize(res, window)
+    tasks = _plan(loops, workers)
 
-    if workers == 1 or len(loops) <= 1:
-        return [one(lp) for lp in loops]
-    with ThreadPoolExecutor(max_workers=min(workers, len(loops))) as ex:
-        return list(ex.map(one, loops))
+    def one(task: list[int]):
+        res = _run_lanes([loops[i] for i in task], t_final, views=keep == "summary")
+        return res if keep == "all" else [summarize(r, window) for r in res]
+
+    if workers == 1 or len(tasks) <= 1:
+        done = [one(task) for task in tasks]
+    else:
+        with ThreadPoolExecutor(max_workers=min(workers, len(tasks))) as ex:
+            done = list(ex.map(one, tasks))
+    out: list = [None] * len(loops)
+    for task, res in zip(tasks, done, strict=True):
+        for i, r in zip(task, res, strict=True):
+            out[i] = r
+    return out
+
+
+# ------------------------------------------------------------------ lockstep lanes
+def _lane_key(lp: ClosedLoop):
+    """What loops must share to run in lockstep (:mod:`flexarm.sim._lanes`), or None when
+    the loop cannot (the Python path, or an arm without the fast kernel)."""
+    if not lp.compiled:
+        return None
+    ad = lp.arm.data
+    if not (ad.fast and ad.gravity == 0.0):
+        return None
+    cd = lp.controller.data
+    law = lp._law
+    return (
+        numba.typeof(cd),
+        numba.typeof(ad),
+        ad.n,
+        ad.N,
+        ad.ang.tobytes(),
+        ad.lp_r.tobytes(),
+        float(lp.Ts),
+        int(lp.nsub),
+        bool(cd.uin_continuous),
+        law.n_diag,
+        law.n_truth,
+        np.shape(lp._s),
+    )
+
+
+def _plan(loops, workers: int) -> list[list[int]]:
+    """Indices of ``loops`` in tasks: lockstep groups of up to LANES loops with equal keys
+    (balanced so that every worker gets work), and single loops for the rest."""
+    by_key: dict = {}
+    tasks: list[list[int]] = []
+    for i, lp in enumerate(loops):
+        key = _lane_key(lp)
+        if key is None:
+            tasks.append([i])
+        else:
+            by_key.setdefault(key, []).append(i)
+    for idx in by_key.values():
+        count = -(-len(idx) // LANES)  # groups: a multiple of the workers, when there are enough
+        count = min(len(idx), -(-count // workers) * workers)
+        size, extra = divmod(len(idx), count)
+        j = 0
+        for g in range(count):
+            step = size + (g < extra)
+            tasks.append(idx[j : j + step])
+            j += step
+    return tasks
+
+
+def _writable(rd):
+    """A reference's data with a writable table (one numba type for every lane's)."""
+    return rd if rd.table.flags.writeable else rd._replace(table=rd.table.copy())
+
+
+def _run_lanes(group: list[ClosedLoop], t_final: float, views: bool = False) -> list:
+    """``[lp.run(t_final) for lp in group]``, bitwise, as one lockstep run (``views``: results
+    on the loops' buffers, without diagnostics, for a summary taken at once)."""
+    if len(group) == 1:
+        lp = group[0]
+        lp._advance(lp._start_run(t_final), final=True)
+        return [lp._result(views)]
+    G = len(group)
+    Ks = [lp._start_run(t_final) for lp in group]
+    K = Ks[0]
+    lanes = group + [group[0]] * (LANES - G)
+    lp0 = group[0]
+    ad0 = lp0.arm.data
+    N, n, na = ad0.N, ad0.n, ad0.ang.shape[0]
+    nl = N * (N + 1) // 2
+    nblk = ad0.lp_r.shape[0]
+    o = _lanes.slot_offsets(N, n, na)
+    B = np.zeros(LANES * _lanes.slot_count(N, n, na, nblk))
+    Bv = B.reshape(-1, LANES)  # slot, lane
+    dist8 = np.zeros((4, LANES))
+    S = np.zeros((LANES, 2, np.size(lp0._s)))
+    maxst = np.zeros(LANES)
+    nkd = n * (N - n)
+    for ln, lp in enumerate(lanes):
+        ad, cd, dd = lp.arm.data, lp.controller.data, lp._dd
+        Bv[o.XC : o.XC + 2 * N, ln] = lp._x
+        Bv[o.KDL : o.KDL + nkd, ln] = np.asarray(cd.k_delta, dtype=float).ravel()
+        Bv[o.KDD : o.KDD + nkd, ln] = np.asarray(cd.k_delta_dot, dtype=float).ravel()
+        Bv[o.MASK : o.MASK + n, ln] = dd.mask
+        Bv[o.KS : o.KS + N, ln] = ad.K
+        Bv[o.DS : o.DS + N, ln] = ad.D
+        Bv[o.LPC : o.LPC + nblk * nl, ln] = ad.lp_c.ravel()
+        Bv[o.FDV, ln] = dd.offset
+        dist8[:, ln] = (dd.offset, dd.amplitude, dd.omega, dd.phase)
+        S[ln, 0] = lp._s
+        maxst[ln] = lp.max_state
+    anyamp = bool(np.any(dist8[1, :G] != 0.0))
+    bufs = [lp._bufs for lp in lanes]
+    rows = K + 1
+    tup = lambda key: tuple(b[key] for b in bufs)  # noqa: E731
+    stv = np.zeros((4, LANES), dtype=np.int64)
+    tfv = np.zeros(LANES)
+    twin = (
+        _lanes.LANE_KERNELS if is_cacheable(lp0.controller.data) else _lanes.LANE_KERNELS_UNCACHED
+    )
+    kern = twin[0] if (N, n, na) == (6, 2, 1) else twin[1]
+    kern(
+        G,
+        tuple(lp.arm.data for lp in lanes),
+        tuple(lp.controller.data for lp in lanes),
+        tuple(_writable(lp._rd(rows)) for lp in lanes),
+        B,
+        ad0.lp_r,
+        ad0.ang,
+        dist8,
+        anyamp,
+        bool(lp0.controller.data.uin_continuous),
+        S,
+        K,
+        lp0.nsub,
+        lp0.Ts,
+        maxst,
+        tup("X"),
+        tup("U"),
+        tup("YR"),
+        tup("YRD"),
+        tup("FD"),
+        tup("TRUE"),
+        tup("DIAG"),
+        stv,
+        tfv,
+    )
+    out = []
+    for ln, lp in enumerate(group):
+        x = Bv[o.XC : o.XC + 2 * N, ln].copy()
+        s = S[ln, stv[3, ln]].copy()
+        lp._apply(0, K, (x, s, stv[0, ln], stv[1, ln], stv[2, ln], tfv[ln], x.copy()))
+        out.append(lp._result(views))
+    return out

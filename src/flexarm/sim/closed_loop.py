@@ -458,10 +458,15 @@ class ClosedLoop:
                 b["TRUE"],
                 b["DIAG"],
             )
-            x, s, status, comp, k_last, t_fail, x_fail = out
-            status = Status(int(status))
         else:
-            x, s, status, comp, k_last, t_fail, x_fail = self._python_samples(k0, nk, final)
+            out = self._python_samples(k0, nk, final)
+        self._apply(k0, nk, out)
+
+    def _apply(self, k0: int, nk: int, out) -> None:
+        """Take the outcome of samples k0 .. k0 + nk − 1: (x, s, status, component, k_last,
+        t_fail, x_fail) as :func:`flexarm.sim._loop.run_samples` returns it."""
+        x, s, status, comp, k_last, t_fail, x_fail = out
+        status = Status(int(status))
         self._k_last = int(k_last)
         if status == Status.OK:
             self._x, self._s = x, s
@@ -488,6 +493,12 @@ class ClosedLoop:
     # ------------------------------------------------------------------ run
     def run(self, t_final: float) -> SimulationResult:
         """Run from t = 0 (the initial state) to ``t_final`` (s), an integer multiple of Ts."""
+        K = self._start_run(t_final)
+        self._advance(K, final=True)
+        return self._result()
+
+    def _start_run(self, t_final: float) -> int:
+        """Check ``t_final``, reset to t = 0 and size the buffers; returns K = t_final/Ts."""
         Ts = self.Ts
         T = v.positive("simulate", "t_final", t_final, "s")
         if T < Ts * (1 - 1e-12):
@@ -500,8 +511,8 @@ class ClosedLoop:
             )
         self.reset()
         self._meta["t_final"] = T
-        self._advance(K, final=True)
-        return self._result()
+        self._ensure(K + 1)
+        return K
 
     def result(self) -> SimulationResult:
         """The trajectory so far, its last row the current sample (measured, not applied)."""
@@ -514,11 +525,34 @@ class ClosedLoop:
         self._meta["t_final"] = self._k * self.Ts
         return self._result()
 
-    def _result(self) -> SimulationResult:
+    def _result(self, views: bool = False) -> SimulationResult:
+        """The result of the rows run so far.  ``views``: signals as views of the loop's
+        buffers and no diagnostics (for a summary that is taken at once, before the loop
+        runs again)."""
         m = self._k_last + 1
         b = self._bufs
         n = self.arm.n
         law = self._law
+        if views:
+            return _assemble(
+                self.arm,
+                self._C,
+                self.Ts,
+                b["X"][:m],
+                b["U"][:m],
+                b["U"][:m],
+                np.zeros((m, n)),
+                b["YR"][:m],
+                b["YRD"][:m],
+                b["FD"][:m],
+                {},
+                self._status,
+                self._comp_name,
+                self._t_fail,
+                self._x_fail if self._status != Status.OK else self._x.copy(),
+                dict(self._meta),
+                self._message,
+            )
         if law is not None:
             cols = law.split(law.diag_layout, b["DIAG"][:m])
             u_ex = cols.pop("u_ex", b["U"][:m].copy())
