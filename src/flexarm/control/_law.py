@@ -395,7 +395,7 @@ def _rbf_into(w, Z, din, centers, levels, inv_b2, TH):
     the products replace P exponentials (the paper's 3⁴ grid: 12 instead of 81).  It
     equals the direct form to round-off (a few units in the last place: the exponential
     of a sum against the product of the exponentials).  The factors are kept after ϑ
-    in ``w``.
+    in ``w``, and their partial products (P more) after them.
     """
     P = centers.shape[0]
     L = levels.shape[1]
@@ -405,16 +405,22 @@ def _rbf_into(w, Z, din, centers, levels, inv_b2, TH):
             for l in range(L):
                 dz = w[Z + k] - levels[k, l]
                 w[EF + k * L + l] = np.exp(-(dz * dz) * inv_b2)
-        # ϑ built in place as the prefix products over k: after step k the first L^(k+1)
-        # entries are Π_{k'<=k} e_k'(i_k'), index (i_0 .. i_k) lexicographic
+        # ϑ as the prefix products over k: after step k, L^(k+1) entries
+        # Π_{k'<=k} e_k'(i_k'), index (i_0 .. i_k) lexicographic, each step reading the
+        # previous one's and writing the other of two areas (ϑ's and the one after the
+        # factors), so that the last step writes ϑ
+        SC = EF + din * L
+        dst = TH if (din - 1) % 2 == 0 else SC
         for l in range(L):
-            w[TH + l] = w[EF + l]
+            w[dst + l] = w[EF + l]
         size = L
         for k in range(1, din):
-            for a in range(size - 1, -1, -1):  # backwards: entry a is read before it is overwritten
-                v = w[TH + a]
-                for l in range(L - 1, -1, -1):
-                    w[TH + a * L + l] = v * w[EF + k * L + l]
+            src = dst
+            dst = SC if src == TH else TH
+            for a in range(size):
+                v = w[src + a]
+                for l in range(L):
+                    w[dst + a * L + l] = v * w[EF + k * L + l]
             size *= L
     else:
         for p in range(P):
@@ -455,9 +461,10 @@ def update_into(cd, ad, q, qd, yr, ydr, yddr, s, s_new, u, u_ex, u_in, diag):
         for i in range(zo, zo + n):
             s_new[i] = s[i]
     # work: y | ẏ | e1 | e2 | ẋ2d | v | k_d2 e2 | scratch (ẏ − ẏ_r, g, forcing + ẑ) |
-    # z or the forcing (2n) | g (n) | ϑ (P) | the grid's factors (2n L)
+    # z or the forcing (2n) | g (n) | ϑ (P) | the grid's factors (2n L) | the grid's
+    # partial products (P)
     nlev = cd.grid_levels.shape[0] * cd.grid_levels.shape[1]
-    w = np.empty(11 * n + P + nlev)
+    w = np.empty(11 * n + 2 * P + nlev)
     Y, YD, E1, E2, XD, V, KE, T, Z, G = (
         0,
         n,

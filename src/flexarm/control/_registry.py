@@ -202,7 +202,7 @@ def _ov_update_into(cd, ad, q, qd, yr, ydr, yddr, s, s_new, u, u_ex, u_in, diag)
     return copy_out
 
 
-@overload(law_truth)
+@overload(law_truth, inline="always")
 def _ov_truth(cd, qdd, u_ex, diag):
     impl = _impl_for(cd)
     if impl is None:

@@ -109,6 +109,10 @@ def simulate_batch(
     whatever ``workers`` (default: every core) or the order.  Loops may differ in arm
     (payload, stiffness, damping, lengths), controller and gains.  Each loop object must
     appear once (it holds its own state).
+
+    Loops that share the arm's shape, the law's type, Ts and the RK4 sub-steps run in
+    lockstep groups of up to eight (:mod:`flexarm.sim._lanes`: their plants as one vector
+    computation, each lane bitwise its loop alone); the others run one by one.
     """
     loops = list(loops)
     for i, lp in enumerate(loops):
