@@ -336,12 +336,6 @@ def _lane_check(B, row, m, ln, max_state):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _raw8(t):
-    return (_raw(t[0]), _raw(t[1]), _raw(t[2]), _raw(t[3]), _raw(t[4]), _raw(t[5]),
-            _raw(t[6]), _raw(t[7]))  # fmt: skip
-
-
-@njit(cache=True, nogil=True, inline="always")
 def _uncounted8(t):
     return (_uncounted(t[0]), _uncounted(t[1]), _uncounted(t[2]), _uncounted(t[3]),
             _uncounted(t[4]), _uncounted(t[5]), _uncounted(t[6]), _uncounted(t[7]))  # fmt: skip
@@ -362,11 +356,12 @@ def _run_lanes_body(N, n, na, G, adt, cdt, rdt, B_own, lp_r_own, ang_own, dist8_
         _raw(S_own),
     )
     maxst, stv, tfv = _raw(maxst_own), _raw(st_own), _raw(tf_own)
-    Xr, Ur, YRr, YRDr, FDr, TRr, DGr = (_raw8(Xt), _raw8(Ut), _raw8(YRt), _raw8(YRDt),
-                                        _raw8(FDt), _raw8(TRUEt), _raw8(DIAGt))  # fmt: skip
+    # the logs: (lanes, rows, width) each, row k of lane l is loop l's sample k
+    Xr, Ur, YRr, YRDr, FDr, TRr, DGr = (_raw(Xt), _raw(Ut), _raw(YRt), _raw(YRDt), _raw(FDt),
+                                        _raw(TRUEt), _raw(DIAGt))  # fmt: skip
     cdr, adr, rdr = _uncounted8(cdt), _uncounted8(adt), _uncounted8(rdt)
-    nd = DIAGt[0].shape[1]
-    nt = TRUEt[0].shape[1]
+    nd = DIAGt.shape[2]
+    nt = TRUEt.shape[2]
     q_own = np.empty((LANES, N))
     qd_own = np.empty((LANES, N))
     R_own = np.empty((LANES, 3, n))
@@ -396,22 +391,19 @@ def _run_lanes_body(N, n, na, G, adt, cdt, rdt, B_own, lp_r_own, ang_own, dist8_
                 q[ln, i] = B[LANES * (o.XC + i) + ln]
                 qd[ln, i] = B[LANES * (o.XC + N + i) + ln]
             ref_eval_into(rdr[ln], k, t, Rf[ln])
-            Xl = Xr[ln]
             for i in range(m):
-                Xl[k, i] = B[LANES * (o.XC + i) + ln]
+                Xr[ln, k, i] = B[LANES * (o.XC + i) + ln]
             fdv = _dist_value((dist8[0, ln], dist8[1, ln], dist8[2, ln], dist8[3, ln]), t)
-            FDl = FDr[ln]
             for i in range(n):
-                FDl[k, i] = B[LANES * (o.MASK + i) + ln] * fdv
+                FDr[ln, k, i] = B[LANES * (o.MASK + i) + ln] * fdv
             yr, ydr, yddr = Rf[ln, 0], Rf[ln, 1], Rf[ln, 2]
             cst = OK
             if not _finite3(yr, ydr, yddr):
                 cst = st.REFERENCE_NONFINITE
             else:
-                YRl, YRDl = YRr[ln], YRDr[ln]
                 for i in range(n):
-                    YRl[k, i] = yr[i]
-                    YRDl[k, i] = ydr[i]
+                    YRr[ln, k, i] = yr[i]
+                    YRDr[ln, k, i] = ydr[i]
                 cst = law_update_into(cdr[ln], adr[ln], q[ln], qd[ln], yr, ydr, yddr,
                                       S[ln, cur], S[ln, 1 - cur], O[ln, 0], O[ln, 1],
                                       O[ln, 2], dg[ln])  # fmt: skip
@@ -424,12 +416,11 @@ def _run_lanes_body(N, n, na, G, adt, cdt, rdt, B_own, lp_r_own, ang_own, dist8_
                 B[LANES * o.ALIVE + ln] = 0.0
                 running -= 1
                 continue
-            Ul, DGl = Ur[ln], DGr[ln]
             for i in range(n):
-                Ul[k, i] = O[ln, 0, i]
+                Ur[ln, k, i] = O[ln, 0, i]
                 B[LANES * (o.UH + i) + ln] = O[ln, 1, i] if cont else O[ln, 0, i]
             for i in range(nd):
-                DGl[k, i] = dg[ln, i]
+                DGr[ln, k, i] = dg[ln, i]
         if running == 0:
             break
         # first RK4 stage f(t_k, x_k) of every lane
@@ -441,9 +432,8 @@ def _run_lanes_body(N, n, na, G, adt, cdt, rdt, B_own, lp_r_own, ang_own, dist8_
                 for i in range(N):
                     k1d[i] = B[LANES * (o.K1 + N + i) + ln]
                 tr = law_truth(cdr[ln], k1d, O[ln, 1], dg[ln])
-                TRl = TRr[ln]
                 for i in range(nt):
-                    TRl[k, i] = tr[i]
+                    TRr[ln, k, i] = tr[i]
         if k == K:
             for ln in range(G):
                 if alive[ln] != 0:

@@ -216,8 +216,15 @@ def _run_lanes(group: list[ClosedLoop], t_final: float, views: bool = False) -> 
         lp._advance(lp._start_run(t_final), final=True)
         return [lp._result(views)]
     G = len(group)
-    Ks = [lp._start_run(t_final) for lp in group]
-    K = Ks[0]
+    Ks = [lp._start_run(t_final, buffers=False) for lp in group]  # every loop reset
+    K = Ks[0]  # one Ts in a group
+    rows = K + 1
+    # the logs of all lanes, one array per signal; each loop's buffers are its lane's rows
+    widths = group[0]._widths()
+    logs = {key: np.zeros((LANES, rows, w)) for key, w in widths.items()}
+    for ln, lp in enumerate(group):
+        lp._bufs = {key: a[ln] for key, a in logs.items()}
+        lp._cap = rows
     lanes = group + [group[0]] * (LANES - G)
     lp0 = group[0]
     ad0 = lp0.arm.data
@@ -245,9 +252,6 @@ def _run_lanes(group: list[ClosedLoop], t_final: float, views: bool = False) -> 
         S[ln, 0] = lp._s
         maxst[ln] = lp.max_state
     anyamp = bool(np.any(dist8[1, :G] != 0.0))
-    bufs = [lp._bufs for lp in lanes]
-    rows = K + 1
-    tup = lambda key: tuple(b[key] for b in bufs)  # noqa: E731
     stv = np.zeros((4, LANES), dtype=np.int64)
     tfv = np.zeros(LANES)
     twin = (
@@ -270,13 +274,13 @@ def _run_lanes(group: list[ClosedLoop], t_final: float, views: bool = False) -> 
         lp0.nsub,
         lp0.Ts,
         maxst,
-        tup("X"),
-        tup("U"),
-        tup("YR"),
-        tup("YRD"),
-        tup("FD"),
-        tup("TRUE"),
-        tup("DIAG"),
+        logs["X"],
+        logs["U"],
+        logs["YR"],
+        logs["YRD"],
+        logs["FD"],
+        logs["TRUE"],
+        logs["DIAG"],
         stv,
         tfv,
     )

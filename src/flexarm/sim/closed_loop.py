@@ -364,13 +364,11 @@ class ClosedLoop:
         return self
 
     # -------------------------------------------------------------- buffers
-    def _ensure(self, rows: int) -> None:
-        if rows <= self._cap:
-            return
-        cap = max(rows, 2 * self._cap, 64)
+    def _widths(self) -> dict[str, int]:
+        """Columns of each log buffer."""
         n, N = self.arm.n, self.arm.N
         law = self._law
-        widths = {
+        return {
             "X": 2 * N,
             "U": n,
             "YR": n,
@@ -379,7 +377,12 @@ class ClosedLoop:
             "TRUE": law.n_truth if law else 0,
             "DIAG": law.n_diag if law else 0,
         }
-        new = {k: np.zeros((cap, w)) for k, w in widths.items()}
+
+    def _ensure(self, rows: int) -> None:
+        if rows <= self._cap:
+            return
+        cap = max(rows, 2 * self._cap, 64)
+        new = {k: np.zeros((cap, w)) for k, w in self._widths().items()}
         if self._bufs is not None:
             for k, a in self._bufs.items():
                 new[k][: a.shape[0]] = a
@@ -497,8 +500,9 @@ class ClosedLoop:
         self._advance(K, final=True)
         return self._result()
 
-    def _start_run(self, t_final: float) -> int:
-        """Check ``t_final``, reset to t = 0 and size the buffers; returns K = t_final/Ts."""
+    def _start_run(self, t_final: float, buffers: bool = True) -> int:
+        """Check ``t_final``, reset to t = 0 and (``buffers``) size the log buffers; returns
+        K = t_final/Ts."""
         Ts = self.Ts
         T = v.positive("simulate", "t_final", t_final, "s")
         if T < Ts * (1 - 1e-12):
@@ -511,7 +515,8 @@ class ClosedLoop:
             )
         self.reset()
         self._meta["t_final"] = T
-        self._ensure(K + 1)
+        if buffers:
+            self._ensure(K + 1)
         return K
 
     def result(self) -> SimulationResult:
