@@ -663,17 +663,31 @@ def update(cd, ad, q, qd, yr, ydr, yddr, s):
 
 
 @njit(cache=True, nogil=True)
-def truth(cd, qdd, u_ex, diag):
-    """The lumped unknown the NN / observer estimates, ÿ − B u_ex, from the plant's q̈."""
+def truth_into(cd, qdd, u_ex, diag, out):
+    """The lumped unknown the NN / observer estimates, ÿ − B u_ex, from the plant's q̈,
+    into ``out`` (n,)."""
     n = cd.n
-    out = np.empty(n)
     for i in range(n):  # ÿ = q̈[:n] + C q̈[n:], minus (B u_ex) with B row-major in diag
         ydd = qdd[i] + _dot_row(cd.C, i, qdd, n)
         acc = 0.0
         for j in range(n):
             acc += diag[5 * n + i * n + j] * u_ex[j]
         out[i] = ydd - acc
+
+
+@njit(cache=True, nogil=True)
+def truth(cd, qdd, u_ex, diag):
+    """:func:`truth_into` as a new array."""
+    out = np.empty(cd.n)
+    truth_into(cd, qdd, u_ex, diag, out)
     return out
 
 
-register_law(BacksteppingData, init=init_state, update=update, truth=truth, update_into=update_into)
+register_law(
+    BacksteppingData,
+    init=init_state,
+    update=update,
+    truth=truth,
+    update_into=update_into,
+    truth_into=truth_into,
+)

@@ -11,6 +11,8 @@ A law is a frozen ``NamedTuple`` of plain arrays and numbers (its *data*) plus
   ``status`` a :mod:`flexarm.status` code (``OK``, ``SINGULAR_B``, ``TORQUE_NONFINITE``);
 - ``truth(cd, qdd, u_ex, diag) -> row`` (optional): quantities that need the plant's true
   acceleration q̈ at the sample (the lumped unknown an estimator tracks); default none;
+- ``truth_into(cd, qdd, u_ex, diag, out)`` (optional, with ``truth``): the same row written
+  into ``out``, so that the loop allocates nothing for it;
 - ``update_into(cd, ad, q, qdot, y_r, ydot_r, yddot_r, s, s_new, u, u_ex, u_in, diag) ->
   status`` (optional): ``update`` writing into the loop's arrays instead of returning new
   ones (the same values; ``s_new`` is a separate array and may be left unspecified when the
@@ -88,6 +90,7 @@ class _Impl:
     update: object
     truth: object
     update_into: object = None
+    truth_into: object = None
 
 
 _LAWS: dict[type, _Impl] = {}
@@ -98,11 +101,17 @@ def _no_truth(cd, qdd, u_ex, diag):
     return np.zeros(0)
 
 
-def register_law(data_type: type, *, init, update, truth=None, update_into=None) -> None:
+def register_law(
+    data_type: type, *, init, update, truth=None, update_into=None, truth_into=None
+) -> None:
     """Register the compiled functions of a law whose data has type ``data_type``."""
     if not (isinstance(data_type, type) and issubclass(data_type, tuple)):
         raise TypeError("register_law: data_type must be a NamedTuple class")
-    _LAWS[data_type] = _Impl(init, update, truth if truth is not None else _no_truth, update_into)
+    if truth_into is not None and truth is None:
+        raise TypeError("register_law: truth_into needs truth (the same row, as a new array)")
+    _LAWS[data_type] = _Impl(
+        init, update, truth if truth is not None else _no_truth, update_into, truth_into
+    )
 
 
 def is_registered(data) -> bool:
@@ -142,6 +151,10 @@ def law_truth(cd, qdd, u_ex, diag):  # pragma: no cover - see law_init
 def law_update_into(
     cd, ad, q, qd, yr, ydr, yddr, s, s_new, u, u_ex, u_in, diag
 ):  # pragma: no cover
+    raise NotImplementedError
+
+
+def law_truth_into(cd, qdd, u_ex, diag, out):  # pragma: no cover - see law_init
     raise NotImplementedError
 
 
@@ -209,6 +222,23 @@ def _ov_truth(cd, qdd, u_ex, diag):
         return None
     f = impl.truth
     return _body(f, lambda cd, qdd, u_ex, diag: f(cd, qdd, u_ex, diag))
+
+
+@overload(law_truth_into, inline="always")
+def _ov_truth_into(cd, qdd, u_ex, diag, out):
+    impl = _impl_for(cd)
+    if impl is None:
+        return None
+    if impl.truth_into is not None:
+        f = impl.truth_into
+        return _body(f, lambda cd, qdd, u_ex, diag, out: f(cd, qdd, u_ex, diag, out))
+
+    def copy_out(cd, qdd, u_ex, diag, out):
+        tr = law_truth(cd, qdd, u_ex, diag)
+        for i in range(min(out.shape[0], tr.shape[0])):
+            out[i] = tr[i]
+
+    return copy_out
 
 
 def _py_init(cd, q, qd):

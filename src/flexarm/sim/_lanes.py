@@ -35,7 +35,7 @@ from .._nbutil import keep as _keep
 from .._nbutil import raw as _raw
 from .._nbutil import uncounted as _uncounted
 from .._simd import LANES, vload, vpositive_or, vsplat, vsqrt, vstore
-from ..control._registry import law_truth, law_update_into
+from ..control._registry import law_truth_into, law_update_into
 from ..control.reference import ref_eval_into
 from ._loop import _dist_value, _finite3
 
@@ -431,9 +431,7 @@ def _run_lanes_body(N, n, na, G, adt, cdt, rdt, B_own, lp_r_own, ang_own, dist8_
                     continue
                 for i in range(N):
                     k1d[i] = B[LANES * (o.K1 + N + i) + ln]
-                tr = law_truth(cdr[ln], k1d, O[ln, 1], dg[ln])
-                for i in range(nt):
-                    TRr[ln, k, i] = tr[i]
+                law_truth_into(cdr[ln], k1d, O[ln, 1], dg[ln], TRr[ln, k])
         if k == K:
             for ln in range(G):
                 if alive[ln] != 0:

@@ -21,7 +21,13 @@ from .. import status as st
 from .._nbutil import keep as _keep
 from .._nbutil import raw as _raw
 from .._nbutil import uncounted as _uncounted
-from ..control._registry import is_cacheable, law_init, law_truth, law_update, law_update_into
+from ..control._registry import (
+    is_cacheable,
+    law_init,
+    law_truth_into,
+    law_update,
+    law_update_into,
+)
 from ..control.reference import ref_eval, ref_eval_into
 from ..model import _kernels as kn
 from .disturbance import dist_eval
@@ -548,9 +554,7 @@ def run_samples(
                 ad, dd, ws_own, tau_own, xc_own, t, u_hold, kdel, kdeld, cont, rows_own[0]
             )
         if nt > 0 and ok1:
-            tr = law_truth(cdr, k1[N:], u_ex, diag)
-            for i in range(nt):
-                TRUEr[k, i] = tr[i]
+            law_truth_into(cdr, k1[N:], u_ex, diag, TRUEr[k])
         if k == k_end:
             break
         if fast:
