@@ -331,6 +331,23 @@ def test_the_documented_law_example_runs_compiled(rigid2, tmp_path, monkeypatch)
     slow = flexarm.simulate(rigid2, ctrl, t_final=0.2, x0=np.zeros(2 * rigid2.N), compiled=False)
     np.testing.assert_array_equal(res.q, slow.q)
     np.testing.assert_array_equal(res.u_ex, res.u)
+    # its truth row (no truth_into: the loop copies what truth returns) is the plant's q̈
+    qdd = res.diagnostics["joint_acceleration"]
+    for k in (0, 7, 19):
+        want = rigid2.forward_dynamics(res.q[k], res.qdot[k], res.u[k])[: rigid2.n]
+        np.testing.assert_allclose(qdd[k], want, rtol=1e-12, atol=1e-12)
+    # in a lockstep group of two (the copy again), bitwise the loop alone
+    ctrl2 = mod.MyController(rigid2, sample_period=0.01, kp=[3.0, 4.0])
+    loops = [ClosedLoop(rigid2, c, x0=np.zeros(2 * rigid2.N)) for c in (ctrl, ctrl2)]
+    from flexarm.sim.batch import _plan
+
+    assert _plan(loops, 1) == [[0, 1]]
+    alone = [ClosedLoop(rigid2, c, x0=np.zeros(2 * rigid2.N)).run(0.2) for c in (ctrl, ctrl2)]
+    for a, b in zip(simulate_batch(loops, 0.2, workers=1), alone, strict=True):
+        np.testing.assert_array_equal(a.q, b.q)
+        np.testing.assert_array_equal(
+            a.diagnostics["joint_acceleration"], b.diagnostics["joint_acceleration"]
+        )
     # a user's law must not leave its type in flexarm's on-disk cache: a fresh process that
     # cannot import the user's module still loads the cached loop
     import subprocess
