@@ -313,6 +313,30 @@ def test_every_status_has_a_message():
     assert len(msgs) == len(Status)
 
 
+def _cached_specialisations_naming(name: str) -> list[str]:
+    """Signatures that mention ``name`` among the compiled specialisations of every
+    disk-cached numba function in flexarm's modules."""
+    import importlib
+    import pkgutil
+
+    from numba.core.caching import NullCache
+    from numba.core.dispatcher import Dispatcher
+
+    found = []
+    for info in pkgutil.walk_packages(flexarm.__path__, "flexarm."):
+        if info.name.endswith("__main__"):  # runs the CLI when imported
+            continue
+        try:
+            mod = importlib.import_module(info.name)
+        except ImportError:  # an optional extra that is not installed
+            continue
+        for obj in vars(mod).values():
+            if isinstance(obj, Dispatcher) and not isinstance(obj._cache, NullCache):
+                found += [f"{info.name}.{obj.py_func.__name__}{sig}" for sig in obj.signatures
+                          if name in str(sig)]  # fmt: skip
+    return found
+
+
 def test_the_documented_law_example_runs_compiled(rigid2, tmp_path, monkeypatch):
     """docs/architecture.md's "How to add a compiled law" block, imported as written."""
     import importlib
@@ -348,8 +372,10 @@ def test_the_documented_law_example_runs_compiled(rigid2, tmp_path, monkeypatch)
         np.testing.assert_array_equal(
             a.diagnostics["joint_acceleration"], b.diagnostics["joint_acceleration"]
         )
-    # a user's law must not leave its type in flexarm's on-disk cache: a fresh process that
-    # cannot import the user's module still loads the cached loop
+    # a user's law must not leave its type in flexarm's on-disk cache: no disk-cached
+    # function of flexarm has been compiled for it (its index would name MyData) ...
+    assert not _cached_specialisations_naming("MyData")
+    # ... and a fresh process that cannot import the user's module still loads the cached loop
     import subprocess
     import sys
 

@@ -1,7 +1,8 @@
 """Up to eight closed loops in lockstep: the plant of all of them as one vector computation.
 
-:func:`run_lanes` is :func:`flexarm.sim._loop.run_samples` (a whole run, t = 0 .. K·Ts)
-for up to :data:`LANES` loops that share the arm's shape (n, N, the angle sums and the
+:func:`run_lanes_2x2` and :func:`run_lanes_any` (:data:`LANE_KERNELS`) are
+:func:`flexarm.sim._loop.run_samples` (a whole run, t = 0 .. K·Ts) for up to
+:data:`LANES` loops that share the arm's shape (n, N, the angle sums and the
 sparsity of the coefficient blocks), the law's type and sizes, Ts and the RK4 sub-steps;
 their parameters (payload, stiffness, damping, lengths, gains, references, disturbances)
 may all differ.  Each sample runs the law of each lane in turn (the law's own compiled
@@ -336,15 +337,44 @@ def _lane_check(B, row, m, ln, max_state):
 
 
 @njit(cache=True, nogil=True, inline="always")
+def _stop_lane(B, o, stv, tfv, alive, ln, status, comp, k, cur, t_fail):
+    """Stop lane ln: its outcome (status, component, last row k, law-state row cur, t_fail)
+    into ``stv``/``tfv``, and it is no longer advanced."""
+    stv[0, ln] = status
+    stv[1, ln] = comp
+    stv[2, ln] = k
+    stv[3, ln] = cur
+    tfv[ln] = t_fail
+    alive[ln] = 0
+    B[LANES * o.ALIVE + ln] = 0.0
+
+
+# Not cached on disk (here and in _run_lanes_body): these take the law's data, whose type
+# may come from a user's module, and a cache index that names such a type breaks every
+# later process that cannot import it (see flexarm.control._registry.is_cacheable).  They
+# are compiled into the cached kernels below in any case.
+@njit(nogil=True, inline="always")
 def _uncounted8(t):
     return (_uncounted(t[0]), _uncounted(t[1]), _uncounted(t[2]), _uncounted(t[3]),
             _uncounted(t[4]), _uncounted(t[5]), _uncounted(t[6]), _uncounted(t[7]))  # fmt: skip
 
 
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+@njit(nogil=True, error_model="numpy", inline="always")
 def _run_lanes_body(N, n, na, G, adt, cdt, rdt, B_own, lp_r_own, ang_own, dist8_own, anyamp,
                     cont, S_own, K, nsub, Ts, maxst_own, Xt, Ut, YRt, YRDt, FDt, TRUEt, DIAGt,
                     st_own, tf_own):  # fmt: skip
+    """The whole run of the G (<= LANES) loops in lockstep; lanes G.. are padding.
+
+    Per lane: ``adt``, ``cdt``, ``rdt`` the arm's, law's and reference's data (tuples of
+    LANES); ``S_own`` (LANES, 2, ns) the law's state in two rows that swap roles (row 0
+    holds s_0); ``maxst_own`` max_state; the logs ``Xt`` .. ``DIAGt`` (LANES, K + 1,
+    width).  Shared: the slots ``B_own`` (state x_0, gains, arm coefficients, packed by
+    :func:`flexarm.sim.batch._run_lanes`), ``lp_r_own`` and ``ang_own`` (the arm's block
+    rows and angle sums), ``dist8_own`` (4, LANES) the disturbances' offset, amplitude, ω,
+    phase (``anyamp``: some amplitude is not 0), ``cont`` (u_in inside the stages), K, nsub,
+    Ts.  Out: ``st_own`` (4, LANES) status, component, last logged row, law-state row of
+    the result; ``tf_own`` t_fail; the final (or last good) state in B's XC slots.
+    """
     o = _slots(N, n, na)
     m = 2 * N
     h = Ts / nsub
@@ -408,12 +438,7 @@ def _run_lanes_body(N, n, na, G, adt, cdt, rdt, B_own, lp_r_own, ang_own, dist8_
                                       S[ln, cur], S[ln, 1 - cur], O[ln, 0], O[ln, 1],
                                       O[ln, 2], dg[ln])  # fmt: skip
             if cst != OK:
-                stv[0, ln] = cst
-                stv[2, ln] = k
-                stv[3, ln] = cur
-                tfv[ln] = t
-                alive[ln] = 0
-                B[LANES * o.ALIVE + ln] = 0.0
+                _stop_lane(B, o, stv, tfv, alive, ln, cst, -1, k, cur, t)
                 running -= 1
                 continue
             for i in range(n):
@@ -440,14 +465,8 @@ def _run_lanes_body(N, n, na, G, adt, cdt, rdt, B_own, lp_r_own, ang_own, dist8_
         # the RK4 sub-steps of the interval, all lanes (as _interval_body)
         for ln in range(LANES):  # a first stage that failed stops its lane at step 0
             if alive[ln] != 0 and B[LANES * o.OKS + ln] == 0.0:
-                stv[0, ln] = (
-                    st.STAGE_NONFINITE if _lane_nonfinite(B, o.XC, m, ln) else st.MASS_NOT_PD
-                )
-                stv[2, ln] = k
-                stv[3, ln] = cur
-                tfv[ln] = (k * nsub + 1) * (Ts / nsub)
-                alive[ln] = 0
-                B[LANES * o.ALIVE + ln] = 0.0
+                why = st.STAGE_NONFINITE if _lane_nonfinite(B, o.XC, m, ln) else st.MASS_NOT_PD
+                _stop_lane(B, o, stv, tfv, alive, ln, why, -1, k, cur, (k * nsub + 1) * (Ts / nsub))
                 running -= 1
         for steps in range(nsub):
             if running == 0:
@@ -475,13 +494,10 @@ def _run_lanes_body(N, n, na, G, adt, cdt, rdt, B_own, lp_r_own, ang_own, dist8_
                 _stage_lanes(N, n, na, B, lp_r, ang, dist8, anyamp, cont, tt, xin, kout)
                 for ln in range(LANES):
                     if alive[ln] != 0 and B[LANES * o.OKS + ln] == 0.0:
-                        stv[0, ln] = (st.STAGE_NONFINITE if _lane_nonfinite(B, xin, m, ln)
-                                      else st.MASS_NOT_PD)  # fmt: skip
-                        stv[2, ln] = k
-                        stv[3, ln] = cur
-                        tfv[ln] = (k * nsub + steps + 1) * (Ts / nsub)
-                        alive[ln] = 0
-                        B[LANES * o.ALIVE + ln] = 0.0
+                        why = (st.STAGE_NONFINITE if _lane_nonfinite(B, xin, m, ln)
+                               else st.MASS_NOT_PD)  # fmt: skip
+                        tf = (k * nsub + steps + 1) * (Ts / nsub)
+                        _stop_lane(B, o, stv, tfv, alive, ln, why, -1, k, cur, tf)
                         running -= 1
             for i in range(m):
                 _st(
@@ -494,13 +510,8 @@ def _run_lanes_body(N, n, na, G, adt, cdt, rdt, B_own, lp_r_own, ang_own, dist8_
                     continue
                 stt, c = _lane_check(B, o.XN, m, ln, maxst[ln])
                 if stt != OK:
-                    stv[0, ln] = stt
-                    stv[1, ln] = c
-                    stv[2, ln] = k
-                    stv[3, ln] = cur
-                    tfv[ln] = (k * nsub + steps + 1) * (Ts / nsub)
-                    alive[ln] = 0
-                    B[LANES * o.ALIVE + ln] = 0.0
+                    tf = (k * nsub + steps + 1) * (Ts / nsub)
+                    _stop_lane(B, o, stv, tfv, alive, ln, stt, c, k, cur, tf)
                     running -= 1
             av = _ld(B, o.ALIVE)
             for i in range(m):  # a stopped lane keeps its last good state
@@ -508,9 +519,7 @@ def _run_lanes_body(N, n, na, G, adt, cdt, rdt, B_own, lp_r_own, ang_own, dist8_
         if running == 0:
             break
         cur = 1 - cur
-    _keep(B_own, lp_r_own, ang_own, dist8_own, S_own, maxst_own, st_own, tf_own, q_own,
-          qd_own, R_own, O_own, dg_own, k1d_own, alive_own, Xt, Ut, YRt, YRDt, FDt, TRUEt,
-          DIAGt, adt, cdt)  # fmt: skip
+    _keep(q_own, qd_own, R_own, O_own, dg_own, k1d_own, alive_own)  # (arguments live anyway)
     return 0
 
 
