@@ -11,6 +11,7 @@ import warnings
 
 import numpy as np
 import pytest
+from compare import same
 
 import flexarm
 from flexarm import ClosedLoop, simulate_batch
@@ -28,18 +29,6 @@ from flexarm.experiments.runner import build
 from flexarm.experiments.scenario import load_scenario
 from flexarm.sim import RunSummary, SinusoidalDisturbance, Status
 from flexarm.sim import closed_loop as cl
-
-SIGS = ("q", "qdot", "u", "u_ex", "u_in", "y_ref", "f_d")
-
-
-def same(a, b) -> None:
-    for s in SIGS:
-        assert np.array_equal(getattr(a, s), getattr(b, s)), s
-    assert a.diagnostics.keys() == b.diagnostics.keys()
-    for k in a.diagnostics:
-        assert np.array_equal(a.diagnostics[k], b.diagnostics[k]), k
-    assert a.status == b.status and a.message == b.message
-    assert np.array_equal(a.last_state, b.last_state)
 
 
 @pytest.fixture(scope="module")

@@ -14,6 +14,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from compare import same
 from reference.arms import general_params
 
 import flexarm
@@ -22,19 +23,6 @@ from flexarm.control import JointPD, TabulatedReference
 from flexarm.experiments.runner import build
 from flexarm.experiments.scenario import load_scenario
 from flexarm.sim import SinusoidalDisturbance, Status, _lanes, batch, default_initial_state
-
-SIGS = ("q", "qdot", "u", "u_ex", "u_in", "y_ref", "ydot_ref", "f_d", "time")
-
-
-def same(a, b) -> None:
-    for s in SIGS:
-        assert np.array_equal(getattr(a, s), getattr(b, s), equal_nan=True), s
-    assert a.diagnostics.keys() == b.diagnostics.keys()
-    for k in a.diagnostics:
-        assert np.array_equal(a.diagnostics[k], b.diagnostics[k], equal_nan=True), k
-    assert (a.status, a.message, a.fail_component) == (b.status, b.message, b.fail_component)
-    assert a.t_fail == b.t_fail
-    assert np.array_equal(a.last_state, b.last_state)
 
 
 def lockstep_equals_alone(make_loops, t_final, kernel=None):

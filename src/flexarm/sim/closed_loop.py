@@ -539,26 +539,8 @@ class ClosedLoop:
         n = self.arm.n
         law = self._law
         if views:
-            return _assemble(
-                self.arm,
-                self._C,
-                self.Ts,
-                b["X"][:m],
-                b["U"][:m],
-                b["U"][:m],
-                np.zeros((m, n)),
-                b["YR"][:m],
-                b["YRD"][:m],
-                b["FD"][:m],
-                {},
-                self._status,
-                self._comp_name,
-                self._t_fail,
-                self._x_fail if self._status != Status.OK else self._x.copy(),
-                dict(self._meta),
-                self._message,
-            )
-        if law is not None:
+            diags, u_ex, u_in = {}, b["U"][:m], np.zeros((m, n))
+        elif law is not None:
             cols = law.split(law.diag_layout, b["DIAG"][:m])
             u_ex = cols.pop("u_ex", b["U"][:m].copy())
             u_in = cols.pop("u_in", np.zeros((m, n)))
@@ -578,17 +560,18 @@ class ClosedLoop:
             u_ex = _pad(u_ex, m, b["U"][:m])
             u_in = _pad(u_in, m, np.zeros((m, n)))
             diags = {k: _pad(a, m, np.zeros((m, *a.shape[1:]))) for k, a in diags.items()}
+        sig = {k: b[k][:m] if views else b[k][:m].copy() for k in ("X", "U", "YR", "YRD", "FD")}
         return _assemble(
             self.arm,
             self._C,
             self.Ts,
-            b["X"][:m].copy(),
-            b["U"][:m].copy(),
+            sig["X"],
+            sig["U"],
             u_ex,
             u_in,
-            b["YR"][:m].copy(),
-            b["YRD"][:m].copy(),
-            b["FD"][:m].copy(),
+            sig["YR"],
+            sig["YRD"],
+            sig["FD"],
             diags,
             self._status,
             self._comp_name,
