@@ -38,7 +38,7 @@ from .._nbutil import uncounted as _uncounted
 from .._simd import LANES, vload, vpositive_or, vsplat, vsqrt, vstore
 from ..control._registry import law_truth_into, law_update_into
 from ..control.reference import ref_eval_into
-from ._loop import _dist_value, _finite3
+from ._loop import _dist_value, _finite3, _stage_status, check_state
 
 OK = st.OK
 
@@ -310,30 +310,9 @@ def _stage_lanes(N, n, na, B, lp_r, ang, dist8, anyamp, cont, tt, xin, kout):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _lane_nonfinite(B, row, m, ln):
-    """Whether lane ln of the row of m slots at ``row`` has a non-finite entry."""
-    for i in range(m):
-        if not np.isfinite(B[LANES * (row + i) + ln]):
-            return True
-    return False
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _lane_check(B, row, m, ln, max_state):
-    """:func:`flexarm.sim._loop.check_state` of lane ln of the row at ``row``."""
-    worst = -1
-    big = 0.0
-    for i in range(m):
-        x = B[LANES * (row + i) + ln]
-        if not np.isfinite(x):
-            return st.STATE_NONFINITE, i
-        a = abs(x)
-        if a > big:
-            big = a
-            worst = i
-    if big > max_state:
-        return st.STATE_LARGE, worst
-    return OK, -1
+def _lane(B, row, m, ln):
+    """Lane ln of the row of m slots at ``row``, as a strided view of ``B``."""
+    return B[LANES * row + ln : LANES * (row + m) : LANES]
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -465,7 +444,7 @@ def _run_lanes_body(N, n, na, G, adt, cdt, rdt, B_own, lp_r_own, ang_own, dist8_
         # the RK4 sub-steps of the interval, all lanes (as _interval_body)
         for ln in range(LANES):  # a first stage that failed stops its lane at step 0
             if alive[ln] != 0 and B[LANES * o.OKS + ln] == 0.0:
-                why = st.STAGE_NONFINITE if _lane_nonfinite(B, o.XC, m, ln) else st.MASS_NOT_PD
+                why = _stage_status(_lane(B, o.XC, m, ln))
                 _stop_lane(B, o, stv, tfv, alive, ln, why, -1, k, cur, (k * nsub + 1) * (Ts / nsub))
                 running -= 1
         for steps in range(nsub):
@@ -494,8 +473,7 @@ def _run_lanes_body(N, n, na, G, adt, cdt, rdt, B_own, lp_r_own, ang_own, dist8_
                 _stage_lanes(N, n, na, B, lp_r, ang, dist8, anyamp, cont, tt, xin, kout)
                 for ln in range(LANES):
                     if alive[ln] != 0 and B[LANES * o.OKS + ln] == 0.0:
-                        why = (st.STAGE_NONFINITE if _lane_nonfinite(B, xin, m, ln)
-                               else st.MASS_NOT_PD)  # fmt: skip
+                        why = _stage_status(_lane(B, xin, m, ln))
                         tf = (k * nsub + steps + 1) * (Ts / nsub)
                         _stop_lane(B, o, stv, tfv, alive, ln, why, -1, k, cur, tf)
                         running -= 1
@@ -508,7 +486,7 @@ def _run_lanes_body(N, n, na, G, adt, cdt, rdt, B_own, lp_r_own, ang_own, dist8_
             for ln in range(LANES):
                 if alive[ln] == 0:
                     continue
-                stt, c = _lane_check(B, o.XN, m, ln, maxst[ln])
+                stt, c = check_state(_lane(B, o.XN, m, ln), maxst[ln])
                 if stt != OK:
                     tf = (k * nsub + steps + 1) * (Ts / nsub)
                     _stop_lane(B, o, stv, tfv, alive, ln, stt, c, k, cur, tf)
