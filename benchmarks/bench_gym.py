@@ -102,7 +102,7 @@ def plant_only(env_id, kw, steps, num_envs):
         m = 3 if warm else steps
         for _ in range(m):
             X[:] = env.state
-            loop(env.arm.data, env.episode.dd, X, t.control_period, t.nsub, U, t.max_state)
+            loop(env.arm.data, env.episode.dd, X, t.sample_period, t.nsub, U, t.max_state)
         return m * num_envs
 
     return run
@@ -128,7 +128,7 @@ def main(argv=None) -> int:
     )
     ok = True
     for Ts in args.control_periods:
-        kw = {"control_period": Ts, "episode_length": 500 * Ts}
+        kw = {"sample_period": Ts, "t_final": 500 * Ts}
         rs, rs_cpu = _time(single(env_id, kw, args.single_steps), args.repeats)
         rv, rv_cpu = _time(vector(env_id, kw, args.steps, args.num_envs, "sync", 1), args.repeats)
         rn, rn_cpu = _time(

@@ -66,7 +66,7 @@ OLD_FIT = {
 def reconstructed_current(run: Run) -> np.ndarray:
     """The step run's commanded current, recomputed by its controller from the logged y."""
     c = ctl.for_run(run)
-    ratio = round(c.period / DT)
+    ratio = round(c.sample_period / DT)
     z = c.z0.copy()
     u = np.zeros(run.time.size)
     uk = 0.0

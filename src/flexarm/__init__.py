@@ -64,7 +64,8 @@ _LAZY = {
     "paper_arm": ".model",
     "ClosedLoop": ".sim",
     "simulate_batch": ".sim",
-    "Status": ".sim",
+    "Status": ".status",
+    "Reason": ".status",
     # the plant effects (flexarm.sim.effects)
     "Actuator": ".sim",
     "Friction": ".sim",
@@ -113,6 +114,7 @@ __all__ = [
     "Friction",
     "LinkParams",
     "PlantEffects",
+    "Reason",
     "Sensor",
     "Status",
     "TorqueDisturbance",

@@ -6,11 +6,49 @@ from __future__ import annotations
 import difflib
 import math
 import numbers
+import warnings
 from collections.abc import Iterable, Sequence
 
 import numpy as np
 
 from .errors import DimensionError, ParameterError
+
+#: the one name of each quantity, and the old names that still work for this release
+RENAMED = {
+    "control_period": "sample_period",  # Gym: Ts, the sample period (s)
+    "episode_length": "t_final",  # Gym: T, the final time (s)
+    "period": "sample_period",  # rig controllers (s)
+    "dt": "sample_period",  # rig derivative filter, rig log analysis (s), not an RK4 step
+    "Ts": "sample_period",  # ClosedLoop.Ts
+}
+
+
+def renamed(owner: str, new: str, value, old: str, old_value, default=None, stacklevel: int = 3):
+    """The value of parameter ``new`` where ``old`` is its deprecated name: ``old_value``
+    (with a DeprecationWarning) when only the old name was given, ``default`` when
+    neither; giving both is a ParameterError."""
+    if old_value is None:
+        return default if value is None else value
+    if value is not None:
+        raise ParameterError(
+            f"{owner}: give {new} only ({old} is its deprecated name), got both "
+            f"{new}={value!r} and {old}={old_value!r}"
+        )
+    warnings.warn(
+        f"{owner}: {old} is deprecated, use {new} (the same quantity)",
+        DeprecationWarning,
+        stacklevel=stacklevel,
+    )
+    return old_value
+
+
+def deprecated_alias(owner: str, old: str, new: str, stacklevel: int = 3) -> None:
+    """Warn that attribute ``old`` is now ``new``."""
+    warnings.warn(
+        f"{owner}.{old} is deprecated, use {owner}.{new} (the same quantity)",
+        DeprecationWarning,
+        stacklevel=stacklevel,
+    )
 
 
 def _where(owner: str, name: str) -> str:

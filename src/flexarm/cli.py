@@ -28,6 +28,7 @@ from pathlib import Path
 
 from . import _io
 from .errors import FlexarmError, SimulationError
+from .status import SWEEP_STATUSES
 
 EPILOG = "Scenarios are built-in names (see `flexarm list`) or paths of TOML files."
 
@@ -382,7 +383,7 @@ def _cmd_sweep(args) -> int:
     st = ds["status"].values
     print(
         f"{ds.sizes['sample']} samples x {ds.sizes['run']} runs: "
-        + ", ".join(f"{(st == s).sum()} {s}" for s in ("ok", "diverged", "invalid", "error"))
+        + ", ".join(f"{(st == s).sum()} {s}" for s in SWEEP_STATUSES)
         + f" ({ds.attrs['_wall_s']:.1f} s)"
     )
     print(f"report: {out / 'report.md'}")

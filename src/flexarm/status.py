@@ -1,15 +1,34 @@
-"""The one status enumeration of a closed-loop run (laws, compiled loop, Python loop, result).
+"""The one status vocabulary of flexarm, and the reasons a closed-loop run stops.
 
-Compiled code uses the plain integer constants below (numba folds module-level ints);
-everything user-facing uses :class:`Status` and its :attr:`Status.message`.
+:class:`Status` is what every user-facing result carries: a ``str`` enum, so
+``result.status == "ok"`` keeps working and files store the plain word.
+
+========================  ==============  ===================================================
+member                    value           carried by
+========================  ==============  ===================================================
+``Status.OK``             ``"ok"``        every result: the run reached its end
+``Status.DIVERGED``       ``"diverged"``  every result: the run stopped early (see ``message``)
+``Status.ERROR_LIMIT``    ``"error_limit"``  Gym ``info`` only: ``error_limit`` ended the episode
+``Status.INVALID``        ``"invalid"``   sweeps only: the sample's parameters were refused
+``Status.ERROR``          ``"error"``     sweeps only: the sample raised an unexpected error
+========================  ==============  ===================================================
+
+:class:`Reason` says *why* a run diverged (``Reason.OK``: it did not).  Compiled code uses
+the plain integer constants below (numba folds module-level ints); everything user-facing
+uses :class:`Reason`, its :attr:`Reason.message` and :attr:`Reason.component`.
+
+Before this release :class:`Status` was the integer enum that :class:`Reason` is now;
+``Status.MASS_NOT_PD`` and the other reason names still work for this release, with a
+``DeprecationWarning``.
 """
 
 from __future__ import annotations
 
-from enum import IntEnum
+import warnings
+from enum import Enum, EnumMeta, IntEnum
 
 
-class Status(IntEnum):
+class Reason(IntEnum):
     """Why a closed-loop run stopped (``OK``: it did not)."""
 
     OK = 0
@@ -30,31 +49,87 @@ class Status(IntEnum):
         """The component named when no state index applies (None: a state index is given)."""
         return _COMPONENTS.get(self)
 
+    @property
+    def status(self) -> Status:
+        """The :class:`Status` of a run that stopped for this reason."""
+        return Status.OK if self == Reason.OK else Status.DIVERGED
+
+
+class _StatusType(EnumMeta):
+    """Keeps the reason names of the old integer ``Status`` reachable, with a warning."""
+
+    def __getattr__(cls, name: str):
+        if name in _OLD_NAMES:
+            warnings.warn(
+                f"flexarm.Status.{name} is deprecated: the reasons a run stops are "
+                f"flexarm.status.Reason.{name}; flexarm.Status is the result's status "
+                "('ok', 'diverged', ...)",
+                DeprecationWarning,
+                stacklevel=2,
+            )
+            return Reason[name]
+        raise AttributeError(f"type object {cls.__name__!r} has no attribute {name!r}")
+
+
+class Status(str, Enum, metaclass=_StatusType):
+    """The status of a run, an episode or a sweep sample (a ``str``: compare with "ok")."""
+
+    OK = "ok"
+    DIVERGED = "diverged"
+    ERROR_LIMIT = "error_limit"
+    INVALID = "invalid"
+    ERROR = "error"
+
+    def __str__(self) -> str:
+        return self.value
+
+    def __format__(self, spec: str) -> str:
+        return format(self.value, spec)
+
+    def __repr__(self) -> str:
+        return f"Status.{self.name}"
+
+    @classmethod
+    def of(cls, value, owner: str = "status") -> Status:
+        """``value`` (a Status or its word) as a Status, or a ValueError naming the words."""
+        try:
+            return cls(value)
+        except ValueError:
+            words = ", ".join(repr(s.value) for s in cls)
+            raise ValueError(f"{owner} must be one of {words}, got {value!r}") from None
+
+
+#: the statuses of a single run (SimulationResult, ClosedLoop, the rig's replay)
+RUN_STATUSES = (Status.OK, Status.DIVERGED)
+#: the statuses of a sweep sample (a run's, then the sweep's own)
+SWEEP_STATUSES = (Status.OK, Status.DIVERGED, Status.INVALID, Status.ERROR)
+
+_OLD_NAMES = frozenset(Reason.__members__) - {"OK"}
 
 _MESSAGES = {
-    Status.OK: "ok",
-    Status.MASS_NOT_PD: "mass matrix not positive definite (deflection outside the model's range)",
-    Status.STATE_NONFINITE: "state became non-finite",
-    Status.STATE_LARGE: "state exceeded max_state",
-    Status.SINGULAR_B: "input gain B singular",
-    Status.TORQUE_NONFINITE: "controller returned a non-finite torque",
-    Status.REFERENCE_NONFINITE: "reference returned a non-finite value",
-    Status.STAGE_NONFINITE: "state became non-finite inside an RK4 stage (overflow)",
+    Reason.OK: "ok",
+    Reason.MASS_NOT_PD: "mass matrix not positive definite (deflection outside the model's range)",
+    Reason.STATE_NONFINITE: "state became non-finite",
+    Reason.STATE_LARGE: "state exceeded max_state",
+    Reason.SINGULAR_B: "input gain B singular",
+    Reason.TORQUE_NONFINITE: "controller returned a non-finite torque",
+    Reason.REFERENCE_NONFINITE: "reference returned a non-finite value",
+    Reason.STAGE_NONFINITE: "state became non-finite inside an RK4 stage (overflow)",
 }
 _COMPONENTS = {
-    Status.MASS_NOT_PD: "M(q)",
-    Status.SINGULAR_B: "B",
-    Status.TORQUE_NONFINITE: "u",
-    Status.REFERENCE_NONFINITE: "y_r",
-    Status.STAGE_NONFINITE: "x",
+    Reason.MASS_NOT_PD: "M(q)",
+    Reason.SINGULAR_B: "B",
+    Reason.TORQUE_NONFINITE: "u",
+    Reason.REFERENCE_NONFINITE: "y_r",
+    Reason.STAGE_NONFINITE: "x",
 }
 
 # integer constants for compiled code
-OK = int(Status.OK)
-MASS_NOT_PD = int(Status.MASS_NOT_PD)
-STATE_NONFINITE = int(Status.STATE_NONFINITE)
-STATE_LARGE = int(Status.STATE_LARGE)
-SINGULAR_B = int(Status.SINGULAR_B)
-TORQUE_NONFINITE = int(Status.TORQUE_NONFINITE)
-REFERENCE_NONFINITE = int(Status.REFERENCE_NONFINITE)
-STAGE_NONFINITE = int(Status.STAGE_NONFINITE)
+OK = int(Reason.OK)
+MASS_NOT_PD = int(Reason.MASS_NOT_PD)
+STATE_NONFINITE = int(Reason.STATE_NONFINITE)
+STATE_LARGE = int(Reason.STATE_LARGE)
+SINGULAR_B = int(Reason.SINGULAR_B)
+TORQUE_NONFINITE = int(Reason.TORQUE_NONFINITE)
+REFERENCE_NONFINITE = int(Reason.REFERENCE_NONFINITE)
+STAGE_NONFINITE = int(Reason.STAGE_NONFINITE)

@@ -37,7 +37,8 @@ def kw(**over):
 @pytest.mark.parametrize("Ts", [0.0, -0.01, np.nan, np.inf])
 def test_sample_period(arm, Ts):
     with pytest.raises(
-        ParameterError, match=r"BuiltinController.Ts must be positive and finite \(s\), got"
+        ParameterError,
+        match=r"BuiltinController.sample_period must be positive and finite \(s\), got",
     ):
         no_observer(arm, **kw(sample_period=Ts))
 

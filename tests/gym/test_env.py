@@ -15,7 +15,7 @@ import flexarm.gym as fg  # noqa: E402
 from flexarm.errors import DimensionError, ParameterError  # noqa: E402
 from flexarm.sim import SinusoidalDisturbance  # noqa: E402
 
-FAST = dict(episode_length=0.2)  # 20 steps of 10 ms
+FAST = dict(t_final=0.2)  # 20 steps of 10 ms
 
 
 def rollout(env, actions, seed, options=None):
@@ -186,9 +186,7 @@ class _Hold:
 def test_env_trajectory_is_flexarm_simulate_bitwise():
     """The env's ZOH + RK4 sub-steps are the simulator's, to the last bit."""
     dist = SinusoidalDisturbance.paper()
-    env = fg.FlexibleArmEnv(
-        task="tracking", episode_length=0.3, torque_limit=[2.0, 1.0], disturbance=dist
-    )
+    env = fg.FlexibleArmEnv(task="tracking", t_final=0.3, torque_limit=[2.0, 1.0], disturbance=dist)
     rng = np.random.default_rng(1)
     actions = rng.uniform(-1.3, 1.3, (30, 2))
     steps = rollout(env, actions, seed=0)
@@ -274,11 +272,11 @@ def test_render_rgb_array_draws_the_arm():
         (dict(torque_limit=0.0), "torque_limit must be positive"),
         (dict(torque_limit=-1.0), "torque_limit must be positive"),
         (dict(torque_limit=[1.0, 2.0, 3.0]), "torque_limit"),
-        (dict(episode_length=0.0), "episode_length must be positive"),
-        (dict(episode_length=-1.0), "episode_length must be positive"),
-        (dict(episode_length=0.015), "integer multiple of control_period"),
-        (dict(control_period=0.0), "control_period must be positive"),
-        (dict(control_period=0.01, dt=0.003), "integer multiple of dt"),
+        (dict(t_final=0.0), "t_final must be positive"),
+        (dict(t_final=-1.0), "t_final must be positive"),
+        (dict(t_final=0.015), "integer multiple of sample_period"),
+        (dict(sample_period=0.0), "sample_period must be positive"),
+        (dict(sample_period=0.01, dt=0.003), "integer multiple of dt"),
         (dict(randomize={"payload_mass": [0.3, 0.05]}), "payload_mass range has low > high"),
         (
             dict(randomize={"payload_mas": [0.1, 0.2]}),
@@ -398,10 +396,10 @@ def test_tabulated_reference_gives_the_same_episode_as_the_sinusoid():
     a = rollout(fg.FlexibleArmEnv(task="tracking", reference=sin, **FAST), actions, seed=0)
     b = rollout(fg.FlexibleArmEnv(task="tracking", reference=tab, **FAST), actions, seed=0)
     same(a, b)
-    with pytest.raises(ParameterError, match="needs episode_length / control_period"):
-        fg.FlexibleArmEnv(task="tracking", reference=tab, episode_length=0.3)
+    with pytest.raises(ParameterError, match="needs t_final / sample_period"):
+        fg.FlexibleArmEnv(task="tracking", reference=tab, t_final=0.3)
     with pytest.raises(ParameterError, match="sampled at the control period"):
-        fg.FlexibleArmEnv(task="tracking", reference=tab, control_period=0.02, **FAST)
+        fg.FlexibleArmEnv(task="tracking", reference=tab, sample_period=0.02, **FAST)
 
 
 def test_readme_gym_lines_run():

@@ -15,7 +15,7 @@ from flexarm.errors import DimensionError, ParameterError  # noqa: E402
 # short episodes, a small max_state (some sub-environments diverge), randomised parameters
 KW = dict(
     task="regulation",
-    episode_length=0.1,
+    t_final=0.1,
     torque_limit=8.0,
     max_state=4.0,
     error_limit=1.5,
@@ -123,7 +123,7 @@ def test_vector_bad_input():
 
 def test_per_environment_parameters_survive_autoreset_and_match_single_envs():
     B = 3
-    kw = dict(task="tracking", episode_length=0.05, torque_limit=3.0)
+    kw = dict(task="tracking", t_final=0.05, torque_limit=3.0)
     env_params = [{"payload_mass": m, "flexural_rigidity": [8.0, 12.0]} for m in (0.05, 0.1, 0.3)]
     native = fg.FlexibleArmVectorEnv(B, env_params=env_params, **kw)
     sync = SyncVectorEnv([lambda p=p: fg.FlexibleArmEnv(params=p, **kw) for p in env_params])

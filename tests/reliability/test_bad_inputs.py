@@ -562,7 +562,7 @@ CONTROLLERS = [
         "Ts=0",
         lambda: backstepping(sample_period=0.0),
         ParameterError,
-        r"BuiltinController\.Ts must be positive and finite \(s\), got 0\.0",
+        r"BuiltinController\.sample_period must be positive and finite \(s\), got 0\.0",
     ),
     Row(
         "Ts=str",

@@ -49,14 +49,14 @@ class Row:
 # ------------------------------------------------------------------------------ gym
 @functools.cache
 def _env():
-    env = fg.FlexibleArmEnv(episode_length=0.2)
+    env = fg.FlexibleArmEnv(t_final=0.2)
     env.reset(seed=0)
     return env
 
 
 @functools.cache
 def _venv():
-    env = fg.FlexibleArmVectorEnv(3, episode_length=0.2)
+    env = fg.FlexibleArmVectorEnv(3, t_final=0.2)
     env.reset(seed=0)
     return env
 
@@ -115,7 +115,7 @@ def test_gym_row(row: Row, tmp_path):
 
 
 def test_refused_actions_step_nothing():
-    env = fg.FlexibleArmEnv(episode_length=0.2)
+    env = fg.FlexibleArmEnv(t_final=0.2)
     env.reset(seed=0)
     x = env.state
     for bad in (np.zeros((1, 2)), ["0.1", "0"], np.zeros(2, complex)):

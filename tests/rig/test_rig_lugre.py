@@ -117,7 +117,8 @@ def test_a_bristle_too_stiff_for_the_step_is_refused(monkeypatch):
     assert rp.simulate_run(run, p).ok  # σ0|v|/g up to ~5e3 1/s: resolved by halving the step
     monkeypatch.setattr(rp, "MAX_ADAPTIVE_SUBSTEPS", rp.SUBSTEPS)  # no halving allowed
     pr = rp.simulate_run(run, p)
-    assert pr.status == _loop.STATUS_MESSAGES[_loop.FRICTION_STIFF]
+    assert pr.status == "diverged"
+    assert pr.message == _loop.STATUS_MESSAGES[_loop.FRICTION_STIFF]
 
 
 def test_lugre_parameters_round_trip_and_file_checks(tmp_path):

@@ -27,7 +27,7 @@ from flexarm.errors import ParameterError, SimulationError, SlowPathWarning
 from flexarm.experiments.analysis import sampled_jacobian
 from flexarm.experiments.runner import build
 from flexarm.experiments.scenario import load_scenario
-from flexarm.sim import RunSummary, SinusoidalDisturbance, Status
+from flexarm.sim import Reason, RunSummary, SinusoidalDisturbance
 from flexarm.sim import closed_loop as cl
 
 
@@ -118,7 +118,7 @@ def test_external_torque_holds_what_is_set(rigid2):
         x, st, _c, _s, _x = _loop.advance_plant(
             rigid2.data, dd, x, k * 0.01, lp.h, lp.nsub, np.array(u), 1e6
         )
-        assert st == Status.OK
+        assert st == Reason.OK
     assert np.array_equal(np.concatenate(lp.state[:2]), x)
 
 
@@ -296,10 +296,10 @@ def test_lqr_bad_weights_are_named(paper_arm):
         lqr_control(paper_arm, 0.001, "big", 1.0)
 
 
-def test_every_status_has_a_message():
-    assert Status.OK.message == "ok"
-    msgs = {s.message for s in Status}
-    assert len(msgs) == len(Status)
+def test_every_reason_has_a_message():
+    assert Reason.OK.message == "ok"
+    msgs = {s.message for s in Reason}
+    assert len(msgs) == len(Reason)
 
 
 def _cached_specialisations_naming(name: str) -> list[str]:

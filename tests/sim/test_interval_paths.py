@@ -86,6 +86,6 @@ def test_fast_interval_is_bitwise_the_general_one(shape, nsub, rng):
     # and a state beyond max_state or non-finite
     if n == 1:
         return
-    st = flexarm.Status
+    st = flexarm.Reason
     assert {int(st.OK), int(st.MASS_NOT_PD), int(st.STAGE_NONFINITE)} <= statuses
     assert statuses & {int(st.STATE_LARGE), int(st.STATE_NONFINITE)}

@@ -22,7 +22,7 @@ from flexarm import ClosedLoop, simulate_batch
 from flexarm.control import JointPD, TabulatedReference
 from flexarm.experiments.runner import build
 from flexarm.experiments.scenario import load_scenario
-from flexarm.sim import SinusoidalDisturbance, Status, _lanes, batch, default_initial_state
+from flexarm.sim import Reason, SinusoidalDisturbance, _lanes, batch, default_initial_state
 
 
 def lockstep_equals_alone(make_loops, t_final, kernel=None):
@@ -94,7 +94,7 @@ def test_paper_arm_group_with_every_ending(case1):
     assert statuses[:3] == ["ok"] * 3 and statuses[3:] == ["diverged"] * 4
     msgs = " | ".join(r.message for r in alone[3:])
     assert "max_state" in msgs or "beyond" in msgs
-    assert Status.MASS_NOT_PD.message in msgs
+    assert Reason.MASS_NOT_PD.message in msgs
     assert len({r.t_fail for r in alone[3:]}) >= 2  # the lanes stop at different times
 
 

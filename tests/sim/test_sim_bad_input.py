@@ -53,7 +53,9 @@ class Py(Controller):
 # row 15: Ts
 @pytest.mark.parametrize("Ts", [0.0, -0.01, np.nan, np.inf])
 def test_sample_period_must_be_positive(arm, Ts):
-    with pytest.raises(ParameterError, match=r"Ts must be positive and finite \(s\)"):
+    with pytest.raises(
+        ParameterError, match=r"controller\.sample_period must be positive and finite \(s\)"
+    ):
         simulate(arm, Py(Ts), t_final=1.0)
 
 

@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import __version__
+from ..status import RUN_STATUSES
 from ..sweep._store import _check_abort, _chunk_name, _ranges, _unseal, drop_damaged
 from .controllers import BUILTIN, Entry, load_user_controller, on_plant
 from .robustness import TESTS, rng_for
@@ -33,7 +34,7 @@ from .tasks import DT, SAMPLE_PERIOD, TASKS, Task
 PLAN_FORMAT = "flexarm-benchmark-plan-1"
 CHUNK_FORMAT = "flexarm-benchmark-chunk-1"
 CHUNK = 48  # runs per chunk: one simulate_batch call (keep="all": signals in memory)
-STATUSES = ("ok", "diverged")
+STATUSES = tuple(s.value for s in RUN_STATUSES)  # a run record's statuses
 
 
 def file_sha256(path) -> str:
@@ -341,7 +342,7 @@ def run_chunk(payload, ab: tuple[int, int], abort=None):
                 test=test,
                 draw=j,
                 plant=d.label,
-                status=res.status,
+                status=res.status.value,
                 message="" if ok else str(res.message)[:200],
                 main_metric=tk.main,
                 value=main,

@@ -177,7 +177,7 @@ class BuiltinController(CompiledController):
         who = "BuiltinController"
         self.arm = arm
         n = arm.n
-        self.sample_period = v.positive(who, "Ts", sample_period, "s")
+        self.sample_period = v.positive(who, "sample_period", sample_period, "s")
         self.alpha = v.open_interval_vector(who, "alpha", alpha, n, -1.0, 1.0)
         self.k1 = v.gain_matrix(who, "k1", k1, n, "1/s")
         self.k2 = v.gain_matrix(who, "k2", k2, n, "1/s")
@@ -339,7 +339,7 @@ class JointPD(CompiledController):
         who = "JointPD"
         n = arm.n
         self.arm = arm
-        self.sample_period = v.positive(who, "Ts", sample_period, "s")
+        self.sample_period = v.positive(who, "sample_period", sample_period, "s")
         check_sampling(arm, self.sample_period, who)
         self.kp = v.gain_matrix(who, "kp", kp, n, "N·m/rad")
         self.kd = v.gain_matrix(who, "kd", kd, n, "N·m·s/rad")
@@ -404,7 +404,7 @@ class ExternalTorque(CompiledController):
         who = "ExternalTorque"
         n, N = arm.n, arm.N
         self.arm = arm
-        self.sample_period = v.positive(who, "Ts", sample_period, "s")
+        self.sample_period = v.positive(who, "sample_period", sample_period, "s")
         if torque_limit != np.inf:
             torque_limit = v.positive(who, "torque_limit", torque_limit, "N·m")
         self.torque_limit = float(torque_limit)

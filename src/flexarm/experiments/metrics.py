@@ -42,7 +42,7 @@ def run_metrics(res: SimulationResult, settle: float = 2.0) -> dict:
     after = evaluate(res, late, ("rms_e", "max_abs_e")) if late.any() else None
     tips = tip_deflection(res)
     out = {
-        "status": res.status,
+        "status": res.status.value,
         "t_fail": res.t_fail,
         "t_end": float(t[-1]) if some else 0.0,
         "rms_e": _listed(whole["rms_e"], n),

@@ -27,7 +27,7 @@ OBS_CLIP = 10.0  # bound of the scaled (non-trigonometric) entries
 
 N_COMPONENTS = 5  # tracking, deflection, torque, smoothness, termination
 
-#: status of an episode ended by ``error_limit`` (beyond the simulator's Status codes)
+#: status of an episode ended by ``error_limit`` (beyond the simulator's Reason codes)
 ST_ERROR_LIMIT = 100
 
 

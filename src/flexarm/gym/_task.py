@@ -103,8 +103,8 @@ def _steps(Ts: float, dt: float | None) -> tuple[float, int]:
     nsub = round(ratio)
     if nsub < 1 or abs(ratio - nsub) > 1e-9 * ratio:
         raise ParameterError(
-            f"{_OWNER}: control_period must be an integer multiple of dt (s), "
-            f"got control_period={Ts}, dt={dt}"
+            f"{_OWNER}: sample_period must be an integer multiple of dt (s), "
+            f"got sample_period={Ts}, dt={dt}"
         )
     return Ts / nsub, nsub
 
@@ -255,9 +255,9 @@ class Task:
         arm: ArmParams | str = "paper",
         n_modes: int | None = None,
         damping_ratio: float | None = None,
-        control_period: float = 0.01,
+        sample_period: float | None = None,
         dt: float | None = None,
-        episode_length: float = 5.0,
+        t_final: float | None = None,
         torque_limit=5.0,
         disturbance=None,
         reference=None,
@@ -269,7 +269,14 @@ class Task:
         max_state: float = 1e6,
         error_limit: float | None = None,
         params: dict | None = None,
+        *,
+        control_period: float | None = None,
+        episode_length: float | None = None,
     ) -> None:
+        sample_period = v.renamed(
+            _OWNER, "sample_period", sample_period, "control_period", control_period, 0.01, 4
+        )
+        t_final = v.renamed(_OWNER, "t_final", t_final, "episode_length", episode_length, 5.0, 4)
         self.task = v.choice(_OWNER, "task", task, TASKS)
         if isinstance(arm, str):
             if arm not in PRESETS:
@@ -297,16 +304,16 @@ class Task:
         self.base_params = base
         self.n = base.n_links
         self.N = self.n + sum(base.n_modes)
-        self.control_period = v.positive(_OWNER, "control_period", control_period, "s")
-        self.h, self.nsub = _steps(self.control_period, dt)
-        T = v.positive(_OWNER, "episode_length", episode_length, "s")
-        K = round(T / self.control_period)
-        if K < 1 or abs(T / self.control_period - K) > 1e-9 * max(1.0, K):
+        self.sample_period = v.positive(_OWNER, "sample_period", sample_period, "s")
+        self.h, self.nsub = _steps(self.sample_period, dt)
+        T = v.positive(_OWNER, "t_final", t_final, "s")
+        K = round(T / self.sample_period)
+        if K < 1 or abs(T / self.sample_period - K) > 1e-9 * max(1.0, K):
             raise ParameterError(
-                f"{_OWNER}: episode_length must be a positive integer multiple of "
-                f"control_period (s), got episode_length={T}, control_period={self.control_period}"
+                f"{_OWNER}: t_final must be a positive integer multiple of "
+                f"sample_period (s), got t_final={T}, sample_period={self.sample_period}"
             )
-        self.episode_length = T
+        self.t_final = T
         self.n_steps = int(K)
         tl = np.atleast_1d(np.asarray(torque_limit, dtype=float))
         if tl.size == 1:
@@ -356,16 +363,16 @@ class Task:
                 reference = SinusoidalReference.paper(self.n, amplitude=amp)
                 reference = SinusoidalReference(reference.amplitude, (f,) * self.n)
             if isinstance(reference, TabulatedReference):
-                Ts = self.control_period
+                Ts = self.sample_period
                 if abs(reference.sample_period - Ts) > 1e-12 * Ts:
                     raise ParameterError(
                         f"{_OWNER}: a TabulatedReference must be sampled at the control period "
-                        f"(s), got sample_period={reference.sample_period}, control_period={Ts}"
+                        f"(s), got reference.sample_period={reference.sample_period}, sample_period={Ts}"
                     )
                 if reference.n_samples < self.n_steps + 1:
                     raise ParameterError(
                         f"{_OWNER}: the TabulatedReference has {reference.n_samples} rows; the "
-                        f"episode needs episode_length / control_period + 1 = {self.n_steps + 1}"
+                        f"episode needs t_final / sample_period + 1 = {self.n_steps + 1}"
                     )
             elif not isinstance(reference, SinusoidalReference):
                 raise TypeError(
@@ -407,6 +414,18 @@ class Task:
         ARM_CACHE.get(self.base_params)
         self.n_obs = 8 * self.n + 2 * (self.N - self.n)
         self.obs_high = self._obs_high()
+
+    @property
+    def control_period(self) -> float:
+        """Deprecated name of :attr:`sample_period` (s)."""
+        v.deprecated_alias("Task", "control_period", "sample_period")
+        return self.sample_period
+
+    @property
+    def episode_length(self) -> float:
+        """Deprecated name of :attr:`t_final` (s)."""
+        v.deprecated_alias("Task", "episode_length", "t_final")
+        return self.t_final
 
     def _target(self, target, name) -> np.ndarray:
         t = np.atleast_1d(np.asarray(target, dtype=float))

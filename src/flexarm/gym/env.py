@@ -10,7 +10,7 @@ from gymnasium import spaces
 
 from .. import _validation as v
 from ..errors import DimensionError, ParameterError
-from ..status import Status
+from ..status import Reason, Status
 from . import _kernels as gk
 from ._task import COMPONENTS, Task
 
@@ -22,7 +22,7 @@ def divergence_message(status: int, component: int, t: float, names, error_limit
             f"tracking error of joint {component + 1} exceeded error_limit = {error_limit:g} rad "
             f"at t={t:.6g} s"
         )
-    st = Status(status)
+    st = Reason(status)
     where = names[component] if 0 <= component < len(names) else (st.component or "x")
     return (
         f"diverged in the control period ending at t={t:.6g} s in component {where}: {st.message}"
@@ -88,12 +88,14 @@ class FlexibleArmEnv(gymnasium.Env):
         (default 0.02, the spec's feasible configuration).
     n_modes, damping_ratio : optional
         Override the modes per link / the modal damping ratio of every link.
-    control_period : float
-        Ts (s), default 0.01 (the paper's sampling period).
+    sample_period : float
+        Ts (s), default 0.01 (the paper's sampling period); the control period of the agent.
+        ``control_period`` is its deprecated name.
     dt : float, optional
         RK4 step (s) dividing Ts; default the largest step <= 1 ms that does.
-    episode_length : float
-        T (s), an integer multiple of Ts; the episode is truncated after T / Ts steps.
+    t_final : float
+        T (s), default 5.0, an integer multiple of Ts; the episode is truncated after
+        T / Ts steps.  ``episode_length`` is its deprecated name.
     torque_limit : float or (n,) array
         N m at |a| = 1 (positive).
     disturbance : SinusoidalDisturbance, dict of its fields, "paper" or None
@@ -141,7 +143,7 @@ class FlexibleArmEnv(gymnasium.Env):
         self._tips = np.zeros((n, 2))
         self._k = 0
         self._done = True
-        self._status = "ok"
+        self._status = Status.OK
         self._message = "ok"
         self.episode = None
         self._renderer = None
@@ -159,7 +161,7 @@ class FlexibleArmEnv(gymnasium.Env):
 
     @property
     def time(self) -> float:
-        return self._k * self.task.control_period
+        return self._k * self.task.sample_period
 
     @property
     def state(self) -> np.ndarray:
@@ -175,7 +177,7 @@ class FlexibleArmEnv(gymnasium.Env):
         self._a_prev[:] = 0.0
         self._k = 0
         self._done = False
-        self._status = "ok"
+        self._status = Status.OK
         self._message = "ok"
         self._comps[:] = 0.0
         gk.observe(ep.arm.data, ep.rd, self._x, 0, 0.0, self._a_prev, self._obs)
@@ -198,7 +200,7 @@ class FlexibleArmEnv(gymnasium.Env):
             ep.rd,
             self._x,
             self._k,
-            t.control_period,
+            t.sample_period,
             t.nsub,
             a,
             self._a_prev,
@@ -215,7 +217,7 @@ class FlexibleArmEnv(gymnasium.Env):
         terminated = st != 0
         truncated = (not terminated) and self._k >= t.n_steps
         if terminated:
-            self._status = "error_limit" if st == gk.ST_ERROR_LIMIT else "diverged"
+            self._status = Status.ERROR_LIMIT if st == gk.ST_ERROR_LIMIT else Status.DIVERGED
             self._message = divergence_message(
                 int(st), int(comp), self.time, _state_names(ep.arm), t.error_limit
             )

@@ -16,6 +16,7 @@ from numba import typed
 
 from .. import _validation as v
 from ..errors import ParameterError
+from ..status import Status
 from . import _kernels as gk
 from ._task import COMPONENTS, Task
 from .env import _state_names, check_action, divergence_message
@@ -77,7 +78,7 @@ class FlexibleArmVectorEnv(gymnasium.vector.VectorEnv):
         self._ST = np.zeros(B, dtype=np.int64)
         self._COMP = np.zeros(B, dtype=np.int64)
         self._rewards = np.zeros(B)
-        self._status = np.full(B, "ok", dtype=object)
+        self._status = np.full(B, Status.OK, dtype=object)
         self._message = np.full(B, "ok", dtype=object)
         self._autoreset = np.zeros(B, dtype=bool)
         self._rngs: list[np.random.Generator | None] = [None] * B
@@ -105,7 +106,7 @@ class FlexibleArmVectorEnv(gymnasium.vector.VectorEnv):
         self._Aprev[i] = 0.0
         self._K[i] = 0
         self._COMPS[i] = 0.0
-        self._status[i] = "ok"
+        self._status[i] = Status.OK
         self._message[i] = "ok"
         gk.observe(ep.arm.data, ep.rd, self._X[i], 0, 0.0, self._Aprev[i], self._OBS[i])
         gk.tip_positions(ep.arm.data, self._X[i], self._TIPS[i])
@@ -119,7 +120,7 @@ class FlexibleArmVectorEnv(gymnasium.vector.VectorEnv):
             comps[name] = self._COMPS[:, j].copy()
             comps[f"_{name}"] = yes.copy()
         return {
-            "time": self._K * self.task.control_period,
+            "time": self._K * self.task.sample_period,
             "_time": yes.copy(),
             "q": self._X[:, :N].copy(),
             "_q": yes.copy(),
@@ -188,7 +189,7 @@ class FlexibleArmVectorEnv(gymnasium.vector.VectorEnv):
             self._rds,
             self._X,
             self._K,
-            t.control_period,
+            t.sample_period,
             t.nsub,
             A,
             self._Aprev,
@@ -219,11 +220,11 @@ class FlexibleArmVectorEnv(gymnasium.vector.VectorEnv):
         for i in np.flatnonzero(terminated):
             ep = self.episodes[i]
             err = self._ST[i] == gk.ST_ERROR_LIMIT
-            self._status[i] = "error_limit" if err else "diverged"
+            self._status[i] = Status.ERROR_LIMIT if err else Status.DIVERGED
             self._message[i] = divergence_message(
                 int(self._ST[i]),
                 int(self._COMP[i]),
-                float(self._K[i] * t.control_period),
+                float(self._K[i] * t.sample_period),
                 _state_names(ep.arm),
                 t.error_limit,
             )

@@ -28,7 +28,10 @@ def _cmd_replay(args) -> int:
     def g(x, fmt=".3g"):
         return "—" if x is None else format(x, fmt)
 
-    print(f"{res['run']} ({res['controller']}), params: {res['params']}, status {res['status']}")
+    why = f" ({res['message']})" if "message" in res else ""
+    print(
+        f"{res['run']} ({res['controller']}), params: {res['params']}, status {res['status']}{why}"
+    )
     print(f"  NRMSE hub {g(f['nrmse_hub_angle'])}  deflection {g(f['nrmse_deflection'])}")
     for k in ("rise_time", "overshoot", "max_abs_deflection", "steady_state_error", "resonance_hz"):
         print(f"  {k:20s} measured {g(m[k]):>10s}  predicted {g(p[k]):>10s}")

@@ -29,14 +29,17 @@ import numpy as np
 import scipy.io
 import scipy.signal
 
+from .. import _validation as v
 from .data import RigDataError, Run, data_dir
 
 LQR_PERIOD = 0.002
 
 
 class Controller(NamedTuple):
+    """A recorded rig controller as a discrete state-space law sampled at ``sample_period`` (s)."""
+
     name: str
-    period: float
+    sample_period: float
     Ac: np.ndarray
     Bc: np.ndarray
     Cc: np.ndarray
@@ -44,6 +47,12 @@ class Controller(NamedTuple):
     Bu: np.ndarray
     umax: np.ndarray
     z0: np.ndarray
+
+    @property
+    def period(self) -> float:
+        """Deprecated name of :attr:`sample_period` (s)."""
+        v.deprecated_alias("Controller", "period", "sample_period")
+        return self.sample_period
 
 
 @lru_cache(maxsize=4)
@@ -85,12 +94,15 @@ def hinf(y0: np.ndarray) -> Controller:
     )  # fmt: skip
 
 
-def derivative_filter(dt: float = LQR_PERIOD):
-    """(Af, bf, cf, df) of the rig's filtered derivative, Tustin-discretised at ``dt``."""
+def derivative_filter(sample_period: float | None = None, *, dt: float | None = None):
+    """(Af, bf, cf, df) of the rig's filtered derivative, Tustin-discretised at
+    ``sample_period`` (s, default the LQR's 2 ms; ``dt`` is its deprecated name)."""
+    sp = v.renamed("derivative_filter", "sample_period", sample_period, "dt", dt, LQR_PERIOD)
+    sp = v.positive("derivative_filter", "sample_period", sp, "s")
     d = _mat("lqr_full_10deg.mat")
     wc, z = float(d["wcf"].item()), float(d["zetaf"].item())
     num, den, _ = scipy.signal.cont2discrete(
-        ([wc**2, 0.0], [1.0, 2 * z * wc, wc**2]), dt, "bilinear"
+        ([wc**2, 0.0], [1.0, 2 * z * wc, wc**2]), sp, "bilinear"
     )
     A, B, C, D = scipy.signal.tf2ss(np.ravel(num), np.ravel(den))
     return A, B[:, 0], C[0], float(D[0, 0])
@@ -125,10 +137,10 @@ def lqr(y0: np.ndarray, n: int = 2, umax: float = np.inf) -> Controller:
     return Controller("lqr", LQR_PERIOD, Ac, Bc, Cc, Dc, np.zeros((nz, n)), np.full(n, umax), z0)
 
 
-def open_loop(n: int, period: float) -> Controller:
+def open_loop(n: int, sample_period: float) -> Controller:
     """No feedback: the loop's u_ff (the logged commanded current) is the command."""
     return Controller(
-        "open_loop", period, np.zeros((1, 1)), np.zeros((1, 3 * n)), np.zeros((n, 1)),
+        "open_loop", sample_period, np.zeros((1, 1)), np.zeros((1, 3 * n)), np.zeros((n, 1)),
         np.zeros((n, 3 * n)), np.zeros((1, n)), np.full(n, np.inf), np.zeros(1),
     )  # fmt: skip
 

@@ -10,7 +10,9 @@ from pathlib import Path
 import numpy as np
 
 from .. import _io
+from .. import _validation as v
 from ..errors import SimulationError
+from ..status import Status
 from . import _loop
 from . import controllers as ctl
 from .data import Run, load_run
@@ -41,8 +43,9 @@ class Prediction:
     strain_reading: np.ndarray  # (n, s) (L/3) w''(0)
     tip_deflection: np.ndarray  # (n, s) w(L)/L
     current: np.ndarray  # (n, s) commanded current
-    status: str
+    status: Status  # Status.OK or Status.DIVERGED (a str)
     label: str = "model"
+    message: str = "ok"  # why it diverged
 
     @property
     def ok(self) -> bool:
@@ -102,7 +105,7 @@ def simulate_run(
     pl = build_plant(params) if plant is None else plant
     c = ctl.for_run(run, mode)
     dt = run.sample_period
-    ratio = _ratio(c.period, dt)
+    ratio = _ratio(c.sample_period, dt)
     n_log = run.time.size if t_final is None else min(run.time.size, round(t_final / dt) + 1)
     ref = np.ascontiguousarray(run.reference[:n_log])
     N, n = pl.arm.N, pl.arm.n
@@ -138,7 +141,8 @@ def simulate_run(
         strain_reading=sg,
         tip_deflection=tip,
         current=out[:, 3 * s : 4 * s],
-        status=_loop.STATUS_MESSAGES[int(status)],
+        status=Status.OK if int(status) == _loop.OK else Status.DIVERGED,
+        message=_loop.STATUS_MESSAGES[int(status)],
         label=f"model ({params.name or 'params'}, {mode} loop)",
     )
 
@@ -151,7 +155,7 @@ def simulate_lumped(run: Run, mode: str = "closed") -> Prediction:
     A, B = ctl.lumped_matrices(n)
     c = ctl.for_run(run, mode)
     dt = run.sample_period
-    ratio = _ratio(c.period, dt)
+    ratio = _ratio(c.sample_period, dt)
     m = A.shape[0]
     E = scipy.linalg.expm(np.block([[A, B], [np.zeros((n, m + n))]]) * dt)
     Phi, Gam = E[:m, :m], E[:m, m:]
@@ -173,8 +177,9 @@ def simulate_lumped(run: Run, mode: str = "closed") -> Prediction:
         strain_reading=out[:, n : 2 * n],
         tip_deflection=out[:, n : 2 * n],
         current=out[:, 3 * n : 4 * n],
-        status="ok" if ok else "state not finite",
+        status=Status.OK if ok else Status.DIVERGED,
         label="rig's lumped model",
+        message="ok" if ok else "state not finite",
     )
 
 
@@ -209,8 +214,13 @@ def step_window(t: np.ndarray, ref: np.ndarray) -> tuple[int, int, float, float]
     return start, k1, float(r0), r1
 
 
-def dominant_frequency(x: np.ndarray, dt: float, band=(0.8, 25.0)) -> float:
-    """Frequency (Hz) of the largest spectral peak of ``x`` (detrended, Hann, zero-padded)."""
+def dominant_frequency(
+    x: np.ndarray, sample_period: float | None = None, band=(0.8, 25.0), *, dt=None
+) -> float:
+    """Frequency (Hz) of the largest spectral peak of ``x`` sampled every ``sample_period``
+    (s; ``dt`` is its deprecated name), detrended, Hann-windowed, zero-padded."""
+    sp = v.renamed("dominant_frequency", "sample_period", sample_period, "dt", dt)
+    sp = v.positive("dominant_frequency", "sample_period", sp, "s")
     x = np.asarray(x, float)
     if x.size < 16 or not np.all(np.isfinite(x)):
         return math.nan
@@ -218,7 +228,7 @@ def dominant_frequency(x: np.ndarray, dt: float, band=(0.8, 25.0)) -> float:
     x = x - np.polyval(np.polyfit(t, x, 1), t)
     nfft = 1 << max(16, math.ceil(math.log2(x.size)) + 4)
     X = np.abs(np.fft.rfft(x * np.hanning(x.size), nfft))
-    f = np.fft.rfftfreq(nfft, dt)
+    f = np.fft.rfftfreq(nfft, sp)
     sel = np.nonzero((f >= band[0]) & (f <= band[1]))[0]
     if sel.size < 3 or X[sel].max() <= 0:
         return math.nan
@@ -293,7 +303,8 @@ def compare(run: Run, pred: Prediction) -> dict:
             "fit": fit,
             "measured": step_metrics(t, r, run.hub[:k, 0], run.deflection[:k, 0]),
             "predicted": step_metrics(t, r, pred.hub[:, 0], pred.deflection[:, 0]),
-            "status": pred.status,
+            "status": pred.status.value,
+            **({} if pred.ok else {"message": pred.message}),
         }
     )
 

@@ -1,6 +1,6 @@
 """Simulation layer: owns the only time loop."""
 
-from ..status import Status
+from ..status import Reason, Status
 from .batch import RunSummary, simulate_batch, summarize
 from .closed_loop import Checkpoint, ClosedLoop, LoopState
 from .disturbance import SinusoidalDisturbance
@@ -16,6 +16,7 @@ __all__ = [
     "Friction",
     "LoopState",
     "PlantEffects",
+    "Reason",
     "RunSummary",
     "Sensor",
     "SimulationResult",

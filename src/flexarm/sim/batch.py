@@ -19,6 +19,7 @@ from .. import _validation as v
 from .._simd import LANES
 from ..control._registry import is_cacheable
 from ..errors import ParameterError
+from ..status import Status
 from . import _lanes
 from . import metrics as _metrics
 from .closed_loop import ClosedLoop, check_memory
@@ -42,7 +43,7 @@ class RunSummary:
     """
 
     name: str
-    status: str
+    status: Status
     t_fail: float | None
     message: str
     fail_component: str | None
@@ -181,7 +182,7 @@ def simulate_batch(
                 "with window; keep='all' returns whole results (take metrics over a window "
                 "with flexarm.sim.summarize(result, window))"
             )
-        window = check_window("simulate_batch", window, T, [lp.Ts for lp in loops])
+        window = check_window("simulate_batch", window, T, [lp.sample_period for lp in loops])
 
     tasks = _plan(loops, workers)
     _check_batch_memory(loops, tasks, T, workers, keep)
@@ -209,7 +210,7 @@ def _check_batch_memory(loops, tasks, t_final: float, workers: int, keep: str) -
         return
 
     def need(lp: ClosedLoop, lanes: int = 1) -> float:
-        rows = math.floor(t_final / lp.Ts + 0.5) + 1.0
+        rows = math.floor(t_final / lp.sample_period + 0.5) + 1.0
         return rows * lp._row_bytes() * lanes
 
     per_task = sorted(
@@ -248,7 +249,7 @@ def _lane_key(lp: ClosedLoop):
         ad.N,
         ad.ang.tobytes(),
         ad.lp_r.tobytes(),
-        float(lp.Ts),
+        float(lp.sample_period),
         int(lp.nsub),
         bool(cd.uin_continuous),
         law.n_diag,
@@ -356,7 +357,7 @@ def _run_lanes(group: list[ClosedLoop], t_final: float, views: bool = False) -> 
         ES,
         K,
         lp0.nsub,
-        lp0.Ts,
+        lp0.sample_period,
         maxst,
         logs["X"],
         logs["U"],

@@ -35,7 +35,7 @@ from ..errors import (
 )
 from ..model import FlexibleArm
 from ..model import _kernels as kn
-from ..status import Status
+from ..status import Reason, Status
 from . import _loop
 from .disturbance import SinusoidalDisturbance, dist_eval
 from .effects import PlantEffects, actuate, no_effects_data, sense
@@ -409,7 +409,9 @@ class ClosedLoop:
             )
         self.arm = arm
         self.controller = controller
-        self.Ts = Ts = v.positive("simulate", "Ts", controller.sample_period, "s")
+        self.sample_period = Ts = v.positive(
+            "simulate", "controller.sample_period", controller.sample_period, "s"
+        )
         self.h, self.nsub = _steps(Ts, dt)
         self.integrator = v.choice("simulate", "integrator", integrator, INTEGRATORS)
         self.rtol = _tolerance("rtol", rtol, True, 0.1)
@@ -527,7 +529,7 @@ class ClosedLoop:
             )
         self.effects = effects
         n, N = self.arm.n, self.arm.N
-        fx = effects.resolve(n, N, self.Ts) if effects is not None else None
+        fx = effects.resolve(n, N, self.sample_period) if effects is not None else None
         self._fx = None if fx is None or fx.is_off else fx
         if self._fx is not None and self._fx.act_on and getattr(data, "uin_continuous", False):
             raise ParameterError(
@@ -557,7 +559,13 @@ class ClosedLoop:
     @property
     def time(self) -> float:
         """t_k = k·Ts (s) of the current sample."""
-        return self._k * self.Ts
+        return self._k * self.sample_period
+
+    @property
+    def Ts(self) -> float:
+        """Deprecated name of :attr:`sample_period` (s)."""
+        v.deprecated_alias("ClosedLoop", "Ts", "sample_period")
+        return self.sample_period
 
     @property
     def state(self) -> LoopState:
@@ -567,8 +575,9 @@ class ClosedLoop:
         return LoopState(self._x[:N].copy(), self._x[N:].copy(), s)
 
     @property
-    def status(self) -> str:
-        return "ok" if self._status == Status.OK else "diverged"
+    def status(self) -> Status:
+        """:attr:`Status.OK <flexarm.Status.OK>` or ``Status.DIVERGED`` (a str)."""
+        return self._status.status
 
     @property
     def message(self) -> str:
@@ -582,7 +591,7 @@ class ClosedLoop:
         self._x = self._x0.copy()
         self._es = self._effects_state0(self._x0)
         self._k = 0
-        self._status = Status.OK
+        self._status = Reason.OK
         self._comp = -1
         self._t_fail = math.nan
         self._x_fail = self._x.copy()
@@ -615,7 +624,7 @@ class ClosedLoop:
         return (
             ("law", kind),
             ("state_layout", layout),
-            ("Ts", float(self.Ts)),
+            ("Ts", float(self.sample_period)),
             ("dt", float(self.h)),
             ("nsub", int(self.nsub)),
             ("arm_shape", (self.arm.n, tuple(self.arm.n_modes))),
@@ -629,7 +638,7 @@ class ClosedLoop:
         """The complete state at the current sample: k, the plant state and the controller's
         state (RBF weights, composite-learning memory, observer state, ...), with the loop
         it belongs to and a digest (see :class:`Checkpoint`)."""
-        if self._status != Status.OK:
+        if self._status != Reason.OK:
             raise SimulationError(f"ClosedLoop.checkpoint: the loop has diverged ({self._message})")
         s = self._s.copy() if isinstance(self._s, np.ndarray) else self._s
         x = self._x.copy()
@@ -792,7 +801,7 @@ class ClosedLoop:
             if isinstance(ref, TabulatedReference) and rows > ref.n_samples:
                 raise ParameterError(
                     f"simulate: the tabulated reference has {ref.n_samples} rows; this run needs "
-                    f"{rows} (t up to {(rows - 1) * self.Ts:g} s)"
+                    f"{rows} (t up to {(rows - 1) * self.sample_period:g} s)"
                 )
             return self._rd_fixed
         n = self.arm.n
@@ -803,7 +812,7 @@ class ClosedLoop:
                 tab[: self._tab_rows] = self._tab[: self._tab_rows]
             self._tab = tab
         for k in range(self._tab_rows, rows):
-            y, yd, ydd = _ref_sample(ref, k * self.Ts, n)
+            y, yd, ydd = _ref_sample(ref, k * self.sample_period, n)
             self._tab[k, 0], self._tab[k, 1], self._tab[k, 2] = y, yd, ydd
         self._tab_rows = max(self._tab_rows, rows)
         return table_data(self._tab)
@@ -818,7 +827,7 @@ class ClosedLoop:
             raise TypeError(f"ClosedLoop.step: n_samples must be an integer, got {n_samples!r}")
         if n_samples < 1:
             raise ParameterError(f"ClosedLoop.step: n_samples must be >= 1, got {n_samples}")
-        if self._status != Status.OK:
+        if self._status != Reason.OK:
             raise SimulationError(
                 f"ClosedLoop.step: the loop has diverged ({self._message}); reset() it"
             )
@@ -827,8 +836,8 @@ class ClosedLoop:
             self.check_rows(
                 k1 + 1,
                 "ClosedLoop.step",
-                f"n_samples={count(int(n_samples))} (Ts = {self.Ts:g} s, from t = {self.time:g} "
-                f"s to t = {k1 * self.Ts:.6g} s)",
+                f"n_samples={count(int(n_samples))} (Ts = {self.sample_period:g} s, from t = {self.time:g} "
+                f"s to t = {k1 * self.sample_period:.6g} s)",
             )
         if u is not None:
             setter = getattr(self.controller, "set_torque", None)
@@ -878,9 +887,9 @@ class ClosedLoop:
         """Take the outcome of samples k0 .. k0 + nk − 1: (x, s, status, component, k_last,
         t_fail, x_fail[, es]) as :func:`flexarm.sim._loop.run_samples` returns it."""
         x, s, status, comp, k_last, t_fail, x_fail = out[:7]
-        status = Status(int(status))
+        status = Reason(int(status))
         self._k_last = int(k_last)
-        if status == Status.OK:
+        if status == Reason.OK:
             self._x, self._s = x, s
             if len(out) > 7:
                 self._es = out[7]
@@ -900,7 +909,7 @@ class ClosedLoop:
         name = self.state_names[comp] if 0 <= comp < len(self.state_names) else st.component
         self._comp_name = name or "x"
         reason = st.message
-        if st == Status.TORQUE_NONFINITE:
+        if st == Reason.TORQUE_NONFINITE:
             reason = f"controller {_name(self.controller)} returned a non-finite torque"
         return f"diverged at t={self._t_fail:.6g} s in component {self._comp_name}: {reason}"
 
@@ -914,7 +923,7 @@ class ClosedLoop:
     def _start_run(self, t_final: float, buffers: bool = True) -> int:
         """Check ``t_final``, reset to t = 0 and (``buffers``) size the log buffers; returns
         K = t_final/Ts."""
-        Ts = self.Ts
+        Ts = self.sample_period
         T = v.positive("simulate", "t_final", t_final, "s")
         if T < Ts * (1 - 1e-12):
             raise ParameterError(f"simulate: t_final must be >= Ts (s), got t_final={T}, Ts={Ts}")
@@ -940,13 +949,13 @@ class ClosedLoop:
 
     def result(self) -> SimulationResult:
         """The trajectory so far, its last row the current sample (measured, not applied)."""
-        if self._status == Status.OK:
+        if self._status == Reason.OK:
             x, s, k = self._x.copy(), self._s, self._k
             s = s.copy() if isinstance(s, np.ndarray) else s
             self._advance(0, final=True)
-            if self._status == Status.OK:
+            if self._status == Reason.OK:
                 self._x, self._s, self._k = x, s, k
-        self._meta["t_final"] = self._k * self.Ts
+        self._meta["t_final"] = self._k * self.sample_period
         return self._result()
 
     def _result(self, views: bool = False) -> SimulationResult:
@@ -985,7 +994,7 @@ class ClosedLoop:
         return _assemble(
             self.arm,
             self._C,
-            self.Ts,
+            self.sample_period,
             sig["X"],
             sig["U"],
             u_ex,
@@ -997,7 +1006,7 @@ class ClosedLoop:
             self._status,
             self._comp_name,
             self._t_fail,
-            self._x_fail if self._status != Status.OK else self._x.copy(),
+            self._x_fail if self._status != Reason.OK else self._x.copy(),
             dict(self._meta),
             self._message,
             tau=sig["TAU"],
@@ -1007,7 +1016,7 @@ class ClosedLoop:
     def _python_samples(self, k0: int, nk: int, final: bool):
         arm, ctrl = self.arm, self.controller
         n, N = arm.n, arm.N
-        Ts, h, nsub = self.Ts, self.h, self.nsub
+        Ts, h, nsub = self.sample_period, self.h, self.nsub
         b = self._bufs
         data = getattr(ctrl, "data", None)
         cont = bool(getattr(data, "uin_continuous", False))
@@ -1021,7 +1030,7 @@ class ClosedLoop:
         fx = self._fx
         ed = self._effects_data(k0 + nk + 1)
         name = _name(ctrl)
-        status, comp, t_fail, x_fail = Status.OK, -1, math.nan, x.copy()
+        status, comp, t_fail, x_fail = Reason.OK, -1, math.nan, x.copy()
         k_end = k0 + nk
         k_last = k_end if final else k_end - 1
         it = range(k0, k_end + (1 if final else 0))
@@ -1041,17 +1050,17 @@ class ClosedLoop:
                 fd = fd + ed.dist[k]
             b["FD"][k] = fd
             if not all(np.all(np.isfinite(r)) for r in ref):
-                status, k_last, t_fail, x_fail = Status.REFERENCE_NONFINITE, k, t, x.copy()
+                status, k_last, t_fail, x_fail = Reason.REFERENCE_NONFINITE, k, t, x.copy()
                 break
             b["YR"][k], b["YRD"][k] = ref[0], ref[1]
             try:
                 out = ctrl.update(t, s, q, qd, ref)
             except SingularInputGainError:
-                status, k_last, t_fail, x_fail = Status.SINGULAR_B, k, t, x.copy()
+                status, k_last, t_fail, x_fail = Reason.SINGULAR_B, k, t, x.copy()
                 break
             u, new_state, diag = _check_output(out, name, t, n)
             if not np.all(np.isfinite(u)):
-                status, k_last, t_fail, x_fail = Status.TORQUE_NONFINITE, k, t, x.copy()
+                status, k_last, t_fail, x_fail = Reason.TORQUE_NONFINITE, k, t, x.copy()
                 break
             diag = dict(diag or {})
             u_ex = np.asarray(diag.pop("u_ex", u), dtype=float)
@@ -1105,12 +1114,12 @@ class ClosedLoop:
                     self.atol,
                     self.max_state,
                 )
-            if stt != Status.OK:
-                status, comp, t_fail, x_fail, k_last = Status(int(stt)), c, tf, x_ok, k
+            if stt != Reason.OK:
+                status, comp, t_fail, x_fail, k_last = Reason(int(stt)), c, tf, x_ok, k
                 break
             x = xn
             s = new_state
-        if status == Status.OK:
+        if status == Reason.OK:
             x_fail = x.copy()
         return x, s, status, comp, k_last, t_fail, x_fail, es
 
@@ -1175,10 +1184,10 @@ def _assemble(
     qd = X[:, N:]
     y = q[:, :n] + q[:, n:] @ C.T
     time = np.arange(m) * Ts
-    if status == Status.OK:
-        st, msg, tf, comp_name = "ok", "ok", None, None
+    if status == Reason.OK:
+        st, msg, tf, comp_name = Status.OK, "ok", None, None
     else:
-        st, tf = "diverged", float(t_fail)
+        st, tf = Status.DIVERGED, float(t_fail)
     return SimulationResult(
         time=time,
         q=q,
@@ -1222,11 +1231,11 @@ def _ivp_interval(arm, dd, x, t0, Ts, u_hold, kdel, kdeld, cont, rtol, atol, max
 
     sol = solve_ivp(f, (t0, t1), x, method="DOP853", rtol=rtol, atol=atol, max_step=Ts)
     if bad["mass"] == "stage":
-        return x, Status.STAGE_NONFINITE, -1, t1, x
+        return x, Reason.STAGE_NONFINITE, -1, t1, x
     if bad["mass"]:
-        return x, Status.MASS_NOT_PD, -1, t1, x
+        return x, Reason.MASS_NOT_PD, -1, t1, x
     if sol.status != 0:
-        return x, Status.STATE_NONFINITE, -1, float(sol.t[-1]), x
+        return x, Reason.STATE_NONFINITE, -1, float(sol.t[-1]), x
     xn = sol.y[:, -1]
     st, c = _loop.check_state(xn, max_state)
     return xn, st, c, t1, x

@@ -20,6 +20,7 @@ import numpy as np
 
 from .._io import atomic_path, write_bytes, write_text
 from ..errors import ResultFileError
+from ..status import RUN_STATUSES, Status
 
 FORMAT = "flexarm-result-2"  # 2: the JSON describes the CSV (rows, columns, sha256)
 FORMATS = ("flexarm-result-1", FORMAT)
@@ -56,7 +57,8 @@ class SimulationResult:
     diagnostics : dict of (K, n) arrays: ``omega_norm`` (column norms of ω̂),
         ``nn_estimate`` (ω̂ᵀϑ), ``observer_estimate`` (D̂), ``true_unknown``
         (ÿ − B u_ex, the lumped term they estimate), ...
-    status : "ok" or "diverged"
+    status : :class:`flexarm.Status`, ``Status.OK`` or ``Status.DIVERGED`` (a str: compares
+        equal to "ok" / "diverged"; a word given here is converted)
     t_fail : time of divergence (s) or None
     message : human-readable status
     fail_component : name of the state component that failed, or None
@@ -75,7 +77,7 @@ class SimulationResult:
     u_in: np.ndarray
     f_d: np.ndarray
     diagnostics: dict[str, np.ndarray] = field(default_factory=dict)
-    status: str = "ok"
+    status: Status = Status.OK
     t_fail: float | None = None
     message: str = "ok"
     fail_component: str | None = None
@@ -85,10 +87,11 @@ class SimulationResult:
     tau: np.ndarray | None = None
 
     def __post_init__(self) -> None:
-        if self.status not in ("ok", "diverged"):
+        if self.status not in RUN_STATUSES:
             raise ValueError(
                 f"SimulationResult.status must be 'ok' or 'diverged', got {self.status!r}"
             )
+        self.status = Status(self.status)
         if self.tau is None:
             self.tau = np.array(self.u, copy=True)
         if self.status == "ok":
@@ -162,7 +165,7 @@ class SimulationResult:
     def _meta(self) -> dict[str, Any]:
         return {
             "format": FORMAT,
-            "status": self.status,
+            "status": self.status.value,
             "t_fail": self.t_fail,
             "message": self.message,
             "fail_component": self.fail_component,

@@ -25,6 +25,7 @@ from .._io import write_text
 from ..errors import ParameterError
 from ..experiments.runner import arm_params, build, closed_loop
 from ..sim import metrics as _reg
+from ..status import SWEEP_STATUSES, Status
 from . import _store
 from ._store import (  # noqa: F401 - shared with the benchmark; re-exported here as before
     ChunkAborted,
@@ -50,7 +51,9 @@ from ._store import (  # noqa: F401 - shared with the benchmark; re-exported her
 )
 from .spec import SweepSpec, load_sweep, value_text
 
-STATUSES = ("ok", "diverged", "invalid", "error")
+#: a sample record's statuses: a run's (ok, diverged), then the sweep's own (invalid: its
+#: parameters were refused; error: it raised) -- flexarm.status.SWEEP_STATUSES
+STATUSES = tuple(s.value for s in SWEEP_STATUSES)
 #: the per-output metrics each record holds, then the one-number ones (the registry's
 #: ``in_sweeps`` metrics, flexarm.sim.metrics)
 METRICS = _reg.SWEPT_VECTORS
@@ -237,7 +240,7 @@ def evaluate_samples(spec: SweepSpec, indices, workers: int = 1, abort=None) -> 
                 {
                     "sample": i,
                     "run": run,
-                    "status": "ok" if s["status"] == "ok" else "diverged",
+                    "status": Status(s["status"]).value,
                     "t_fail": None if s["t_fail"] is None else float(s["t_fail"]),
                     "message": "" if s["status"] == "ok" else str(s["message"]),
                     **{k: [float(x) for x in s[k]] for k in METRICS},

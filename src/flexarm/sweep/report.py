@@ -17,7 +17,10 @@ import warnings
 import numpy as np
 
 from .._io import write_text
+from ..status import SWEEP_STATUSES
 from .spec import SweepSpec
+
+STATUSES = tuple(s.value for s in SWEEP_STATUSES)
 
 HOLDS, FAILS, UNDECIDED = 1, 0, -1
 
@@ -120,7 +123,7 @@ def _status_counts(ds) -> dict:
     out = {}
     for run in ds["run"].values:
         st = ds["status"].sel(run=run).values
-        out[str(run)] = {s: int((st == s).sum()) for s in ("ok", "diverged", "invalid", "error")}
+        out[str(run)] = {s: int((st == s).sum()) for s in STATUSES}
     return out
 
 
