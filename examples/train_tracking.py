@@ -29,8 +29,8 @@ ENV_KW = dict(
     reference={"amplitude": 0.1, "frequency": 1.0},
     disturbance="paper",
     torque_limit=7.0,
-    control_period=0.01,
-    episode_length=5.0,
+    sample_period=0.01,
+    t_final=5.0,
     # end the episode when a joint is 1 rad off (10x the reference amplitude): charged 10 per
     # step left, so ending early never pays; without it the agent spends its first episodes
     # learning from arms that spin under the disturbance
