@@ -3,15 +3,14 @@
 :class:`Status` is what every user-facing result carries: a ``str`` enum, so
 ``result.status == "ok"`` keeps working and files store the plain word.
 
-========================  ==============  ===================================================
-member                    value           carried by
-========================  ==============  ===================================================
-``Status.OK``             ``"ok"``        every result: the run reached its end
-``Status.DIVERGED``       ``"diverged"``  every result: the run stopped early (see ``message``)
-``Status.ERROR_LIMIT``    ``"error_limit"``  Gym ``info`` only: ``error_limit`` ended the episode
-``Status.INVALID``        ``"invalid"``   sweeps only: the sample's parameters were refused
-``Status.ERROR``          ``"error"``     sweeps only: the sample raised an unexpected error
-========================  ==============  ===================================================
+* ``Status.OK`` (``"ok"``): every result; the run reached its end;
+* ``Status.DIVERGED`` (``"diverged"``): every result; the run stopped early (its ``message``
+  and :class:`Reason` say why);
+* ``Status.ERROR_LIMIT`` (``"error_limit"``): Gym ``info`` only; ``error_limit`` ended the
+  episode;
+* ``Status.INVALID`` (``"invalid"``): sweep records only; the sample's parameters were
+  refused;
+* ``Status.ERROR`` (``"error"``): sweep records only; the sample raised an unexpected error.
 
 :class:`Reason` says *why* a run diverged (``Reason.OK``: it did not).  Compiled code uses
 the plain integer constants below (numba folds module-level ints); everything user-facing
@@ -59,7 +58,7 @@ class _StatusType(EnumMeta):
     """Keeps the reason names of the old integer ``Status`` reachable, with a warning."""
 
     def __getattr__(cls, name: str):
-        if name in _OLD_NAMES:
+        if name in globals().get("_OLD_NAMES", ()):  # (absent while the enum is built)
             warnings.warn(
                 f"flexarm.Status.{name} is deprecated: the reasons a run stops are "
                 f"flexarm.status.Reason.{name}; flexarm.Status is the result's status "
