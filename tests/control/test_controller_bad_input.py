@@ -203,9 +203,7 @@ def test_model_oracle_needs_io_gain(arm):
     ],
 )
 def test_bool_or_string_where_a_number_is_expected(arm, field, value):
-    with pytest.raises(
-        TypeError, match=rf"BuiltinController.{field if field != 'sample_period' else 'Ts'}"
-    ):
+    with pytest.raises(TypeError, match=rf"BuiltinController\.{field}: expected a (real )?number"):
         no_observer(arm, **kw(**{field: value}))
 
 

@@ -568,13 +568,13 @@ CONTROLLERS = [
         "Ts=str",
         lambda: backstepping(sample_period="0.01"),
         TypeError,
-        r"BuiltinController\.Ts: expected a real number \(s\), got str",
+        r"BuiltinController\.sample_period: expected a real number \(s\), got str",
     ),
     Row(
         "Ts=None",
         lambda: backstepping(sample_period=None),
         TypeError,
-        r"BuiltinController\.Ts: expected a real number \(s\), got None",
+        r"BuiltinController\.sample_period: expected a real number \(s\), got None",
     ),
     Row(
         "torque_limit=0",

@@ -4,7 +4,7 @@ parameters per (controller, task) (``flexarm benchmark --sensitivity N``; docs/b
 The parameters are those the `model` test draws (:mod:`flexarm.benchmark.robustness`): the
 payload factor, EI per link and the modal damping ratio per link, uniform on the same
 ranges.  The design is the sweep engine's Saltelli design
-(:func:`flexarm.sweep.sensitivity.unit_design`: ``N`` base samples, ``N (d + 2)`` plants,
+(:func:`flexarm.sweep.design.unit_design`: ``N`` base samples, ``N (d + 2)`` plants,
 the same plants for every controller and task), the estimator ``scipy.stats.sobol_indices``
 (:func:`flexarm.sweep.sensitivity.sobol_rows`).
 
@@ -22,7 +22,8 @@ import zlib
 
 import numpy as np
 
-from ..sweep.sensitivity import sobol_rows, unit_design
+from ..sweep.design import unit_design
+from ..sweep.sensitivity import sobol_rows
 from .robustness import DAMPING_RATIO, EI_FACTOR, PAYLOAD_FACTOR, model_params
 from .tasks import DT
 

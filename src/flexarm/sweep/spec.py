@@ -51,6 +51,7 @@ from ..experiments.scenario import (
     resolve_key,
     set_path,
 )
+from . import design
 
 TOP_KEYS = {
     "scenario": "",
@@ -148,9 +149,7 @@ class Sensitivity:
     base_samples: int
 
     def value(self, spec: SweepSpec, key: str, s: int):
-        from .sensitivity import design_value
-
-        return design_value(spec, key, s)
+        return design.design_value(spec, key, s)
 
 
 @dataclass(frozen=True)
@@ -439,9 +438,8 @@ def parse_sweep(
         sizes[key] = _grid_size(key, spec, where)
     sensitivity = None
     if "sensitivity" in data:
-        from .sensitivity import parse_table
-
-        sensitivity, design_samples = parse_table(data, where)
+        method, base, design_samples = design.parse_table(data, where)
+        sensitivity = Sensitivity(method, base)
     elif "samples" not in data and data.get("random"):
         raise _err(where, "'samples' (random draws per grid point) is required with [random]")
     samples = data.get("samples", 1)
@@ -524,9 +522,7 @@ def parse_sweep(
         sensitivity=sensitivity,
     )
     if sensitivity is not None:
-        from .sensitivity import check_spec
-
-        check_spec(spec, where)
+        design.check_spec(spec, where)
     _check_base(spec, where)
     _check_window(spec, where)
     _check_draws(spec, where)
