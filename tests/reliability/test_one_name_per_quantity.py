@@ -87,5 +87,8 @@ def test_the_rig_helpers_take_sample_period():
     assert f == pytest.approx(3.3, abs=0.005)
     with pytest.warns(DeprecationWarning, match="dt is deprecated"):
         assert dominant_frequency(x, dt=0.002) == f
-    with pytest.raises(ParameterError, match=r"dominant_frequency.sample_period must be positive and finite \(s\), got -0.002"):
+    with pytest.raises(
+        ParameterError,
+        match=r"dominant_frequency.sample_period must be positive and finite \(s\), got -0.002",
+    ):
         dominant_frequency(x, -0.002)

@@ -16,6 +16,7 @@ from ..status import Status
 from . import _loop
 from . import controllers as ctl
 from .data import Run, load_run
+from .params import default_params
 from .plant import Plant, build_plant
 from .presets import RigParams
 
@@ -368,8 +369,6 @@ def replay(path, params: RigParams | None = None, out: Path | None = None, mode:
     Without ``params`` the identified parameters shipped with flexarm are used (stage 1)
     or the datasheet two-stage preset with the identified stage-1 values (two stages).
     """
-    from .identify import default_params
-
     run = load_run(path)
     if params is None:
         params = default_params(run.n_stages)
