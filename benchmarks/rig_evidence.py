@@ -3,6 +3,8 @@
     python benchmarks/rig_evidence.py [OUT.json]
     python benchmarks/rig_evidence.py --multistart [OUT.json]     # (f), about 10 min
     python benchmarks/rig_evidence.py --lugre [OUT.json]          # (g), LuGre hub friction
+    python benchmarks/rig_evidence.py --offset [OUT.json]         # (h), the current offset
+    python benchmarks/rig_evidence.py --offset-refit [OUT.json]   # (h), refits with it fixed
 
 Prints a markdown report (the numbers of docs/validation.md, "Evidence from the data") and,
 with OUT.json, writes them as JSON.  Only the shipped data and the rig model are used:
@@ -31,6 +33,12 @@ with OUT.json, writes them as JSON.  Only the shipped data and the rig model are
     "lugre": the seven default parameters plus the pre-sliding displacement, the bristle
     damping ratio and the Stribeck velocity, :data:`flexarm.rig.identify.LUGRE`) from the
     starts :data:`LUGRE_STARTS`, each end point judged on the left-out runs as in (f).
+(h) ``--offset``: the drive's current offset (RigParams.current_offset): measured minus
+    commanded current in the two runs that log both (per stage; over time, by the command's
+    sign, the hub's speed and side), then the MEASURED offsets (not fitted) added to the
+    shipped parameters and to (f)'s bounded end points A-D, judged on the left-out runs as in
+    (f) (with the opposite sign as a control), and the two-stage runs replayed with their
+    own measured offsets.
 """
 
 from __future__ import annotations
@@ -98,25 +106,31 @@ def rest_segments(hub: np.ndarray, min_len: int) -> list[tuple[int, int]]:
 
 
 # ------------------------------------------------------------------ (c) amplifier
+def _lag1(c, tau):
+    a = math.exp(-DT / tau)
+    return lfilter([1 - a], [1, -a], c)
+
+
+def amplifier_fit(c: np.ndarray, m: np.ndarray):
+    """Measured current m = gain · lag(delay(c)) + offset fitted to the commanded c: the
+    least-squares result, x = (gain, lag τ (s), offset (A), delay (samples))."""
+    t = np.arange(c.size)
+
+    def fun(p):
+        g, tau, off, dl = p
+        return g * _lag1(np.interp(t - dl, t, c), tau) + off - m
+
+    return least_squares(fun, [1, 0.002, 0, 0.5],
+                         bounds=([0.5, 1e-5, -0.2, 0], [1.5, 0.05, 0.2, 5]))  # fmt: skip
+
+
 def amplifier() -> dict:
     res = {}
-
-    def lag1(c, tau):
-        a = math.exp(-DT / tau)
-        return lfilter([1 - a], [1, -a], c)
-
     for name in ("lqr_full_10deg.mat", "fsf"):
         r = load_run(data_dir() / name)
         for j in range(2):
             c, m = r.current_cmd[:, j], r.current_meas[:, j]
-            t = np.arange(c.size)
-
-            def fun(p, c=c, m=m, t=t):
-                g, tau, off, dl = p
-                return g * lag1(np.interp(t - dl, t, c), tau) + off - m
-
-            s = least_squares(fun, [1, 0.002, 0, 0.5],
-                              bounds=([0.5, 1e-5, -0.2, 0], [1.5, 0.05, 0.2, 5]))  # fmt: skip
+            s = amplifier_fit(c, m)
             g, tau, off, dl = s.x
             b, a = butter(4, 50 * 2 * DT)
             noise = m - filtfilt(b, a, m)
@@ -440,7 +454,152 @@ def multistart_lugre(max_nfev: int = 60, starts: list[str] | None = None) -> dic
     return out
 
 
+# ------------------------------------------------------------------ (h) current offset
+def offset_evidence() -> dict:
+    """The drive's current offset, measured minus commanded current after the gain, delay and
+    lag of (c) (m − g·lag(delay(c)), mA), in the two runs that log both currents, per stage:
+    its fit value, its mean and spread in 2-s windows while the hub rests (|θ̇_h| < 0.02
+    rad/s), and its mean by the command's sign, by hub speed and by hub side."""
+    out = {}
+    for name in ("lqr_full_10deg.mat", "fsf"):
+        r = load_run(data_dir() / name)
+        for j in range(2):
+            c, m = r.current_cmd[:, j], r.current_meas[:, j]
+            s = amplifier_fit(c, m)
+            g, tau, off, dl = s.x
+            t = np.arange(c.size)
+            d = (m - g * _lag1(np.interp(t - dl, t, c), tau)) * 1e3
+            w = savgol_filter(r.hub[:, j], 15, 2, deriv=1, delta=DT)
+            rest = np.abs(w) < 0.02
+            win = round(2.0 / DT)
+            means = [float(d[k : k + win][rest[k : k + win]].mean())
+                     for k in range(0, c.size - win + 1, win) if rest[k : k + win].sum() > 50]  # fmt: skip
+            sel = {
+                "command > +10 mA": c > 0.01, "command < -10 mA": c < -0.01,
+                "|command| < 10 mA": np.abs(c) < 0.01, "hub at rest": rest,
+                "hub speed >= 0.02 rad/s": ~rest, "hub angle > 0": r.hub[:, j] > 0,
+                "hub angle < 0": r.hub[:, j] < 0,
+            }  # fmt: skip
+            out[f"{r.name} stage {j + 1}"] = {
+                "offset_mA": float(off * 1e3),
+                "offset_A": float(off),
+                "mean_raw_mA": float(np.mean(m - c) * 1e3),
+                "rest_2s_window_means_mA": means,
+                "rest_2s_window_mean_range_mA": [min(means), max(means)],
+                "rest_std_mA": float(d[rest].std()),
+                "by": {
+                    k: [float(d[v].mean()), int(v.sum())] for k, v in sel.items() if v.sum() > 20
+                },
+            }
+    return out
+
+
+#: (f)'s bounded end points A-D, as docs/validation.md's table gives them (rounded)
+ENDPOINTS = {
+    "A": (1.055, 0.0753, 0.938, 1.20, 1.52, 0.05, 0.706),
+    "B": (1.043, 0.0663, 1.03, 1.18, 1.006, 0.05, 0.703),
+    "C": (1.085, 0.0879, 3.00, 0.734, 2.48, 0.05, 0.711),
+    "D": (1.008, 0.0766, 3.55, 0.783, 1.51, 0.030, 0.729),
+}
+_NAMES = ("ei_factor", "tip_inertia", "viscous", "coulomb", "stiction_factor", "damping_ratio",
+          "torque_factor")  # fmt: skip
+
+
+def two_stage_offset(values: dict, offsets: dict) -> dict:
+    """Both two-stage runs replayed closed loop with stage-1 ``values`` (stage 2 datasheet),
+    without and with each run's own measured offsets (stage 1 and 2): the NRMSE of every
+    hub, deflection and commanded-current channel, and the lumped model's."""
+    from flexarm.rig.replay import compare, simulate_lumped
+
+    out = {}
+    for name in ("lqr_full_10deg.mat", "fsf"):
+        run = load_run(data_dir() / name)
+        o1 = offsets[f"{run.name} stage 1"]["offset_A"]
+        o2 = offsets[f"{run.name} stage 2"]["offset_A"]
+        lump = compare(run, simulate_lumped(run))["fit"]
+        row = {"lumped": lump}
+        for label, oo in (("offset 0", (0.0, 0.0)), ("own offset", (o1, o2))):
+            p = apply(quanser_two_stage(), values).replace(current_offset=oo)
+            row[label] = compare(run, simulate_run(run, p))["fit"]
+        out[run.name] = row
+    return out
+
+
+def offset_judgement() -> dict:
+    """(h): the measured offsets added (not fitted) to the shipped fit and to A-D, each judged
+    on the left-out runs by :func:`heldout`; +|offset| as a control of the sign."""
+    ev = offset_evidence()
+    o_lqr = ev["lqr_full_10deg stage 1"]["offset_A"]
+    o_fsf = ev["fsf stage 1"]["offset_A"]
+    offs = {"0": 0.0, "lqr": o_lqr, "fsf": o_fsf, "+lqr (control)": -o_lqr}
+    cands = {"shipped": {**OLD_FIT, "stiction_factor": 1.0},
+             **{k: dict(zip(_NAMES, v, strict=True)) for k, v in ENDPOINTS.items()}}  # fmt: skip
+    judged = {}
+    for k, vals in cands.items():
+        for lab, o in offs.items():
+            h = heldout({**vals, "current_offset": o})
+            judged[f"{k}, offset {lab}"] = h
+            sm = h["summary"]
+            print(f"{k:8s} offset {lab:15s} ({o * 1e3:+6.2f} mA): "
+                  + ", ".join(f"{a} {b:.4g}" for a, b in sm.items()), flush=True)  # fmt: skip
+    return {
+        "evidence": ev,
+        "offsets_A": offs,
+        "heldout": judged,
+        "two_stage": two_stage_offset({**OLD_FIT, "stiction_factor": 1.0}, ev),
+    }
+
+
+def offset_refit(max_nfev: int = 60) -> dict:
+    """(h) the fair test of a fixed offset: the seven default parameters fitted again on the
+    four training runs with the measured stage-1 offset of lqr_full_10deg held fixed (not
+    fitted), within the wide bounds of issue 17's unbounded fit (identify.ACCEPTED) from the
+    shipped values, and within the physical bounds from (f)'s start C; each end point
+    judged on the left-out runs by :func:`heldout`, beside the same fits without offset
+    (the bounded one: (f)'s C)."""
+    from flexarm.rig import identify as idf
+
+    o = offset_evidence()["lqr_full_10deg stage 1"]["offset_A"]
+    wide = {k: (idf.PARAMETERS[k][0], *idf.ACCEPTED[k]) for k in idf.PARAMETERS}
+    physical = dict(idf.PARAMETERS)
+    base = {"ei_factor": 1.05, "tip_inertia": 0.091, "viscous": 1.0}
+    starts = {
+        "unbounded from the shipped values": (wide, {**OLD_FIT, "stiction_factor": 1.0}),
+        "bounded from (f)'s start C": (physical, {**base, **STARTS["C"]}),
+    }
+    out = {}
+    for label, (bounds, start) in starts.items():
+        for off in (o, 0.0) if label.startswith("unbounded") else (o,):
+            idf.PARAMETERS.clear()
+            idf.PARAMETERS.update(bounds)
+            try:
+                ident = idf.identify(list(idf.DEFAULT_TRAIN), initial=start, max_nfev=max_nfev,
+                                     base=quanser_stage1().replace(current_offset=off))  # fmt: skip
+            finally:
+                idf.PARAMETERS.clear()
+                idf.PARAMETERS.update(physical)
+            key = f"{label}, offset {off * 1e3:+.2f} mA"
+            out[key] = {**heldout({**ident.values, "current_offset": off}), "cost": ident.cost,
+                        "nfev": ident.nfev, "converged": ident.converged}  # fmt: skip
+            print(key, json.dumps({k: out[key][k] for k in ("values", "summary", "cost", "nfev")}),
+                  flush=True)  # fmt: skip
+    return out
+
+
 def main(argv: list[str]) -> dict:
+    if argv[:1] == ["--offset-refit"]:  # (h), the refits with the offset fixed (minutes)
+        out = {"h_offset_refit": offset_refit()}
+        if argv[1:]:
+            with open(argv[1], "w") as f:
+                json.dump(out, f, indent=1)
+        return out
+    if argv[:1] == ["--offset"]:  # (h) alone, about a minute
+        out = {"h_offset": offset_judgement()}
+        print(json.dumps(out, indent=1))
+        if argv[1:]:
+            with open(argv[1], "w") as f:
+                json.dump(out, f, indent=1)
+        return out
     if argv[:1] == ["--lugre"]:  # (g) alone; --lugre OUT.json [START ...]: those starts
         out = {"g_lugre": multistart_lugre(starts=argv[2:] or None)}
         if argv[1:]:

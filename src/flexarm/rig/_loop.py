@@ -3,8 +3,10 @@
 Everything here is ``@njit(cache=True, nogil=True)`` so that runs can go in parallel threads.
 
 Plant: the model's ``forward_dynamics`` (any arm, full inertia) with joint torques
-τ = Ktg·k_τ·clip(i, ±i_max) + τ_f.  Fixed-step RK4 with ``nsub`` sub-steps per logged sample,
-the current command held (zero-order hold) over each controller period.
+τ = Ktg·k_τ·(clip(i, ±i_max) + i_off) + τ_f (``i_off``: the drive's current offset,
+:attr:`flexarm.rig.presets.RigParams.current_offset`, 0 by default).  Fixed-step RK4 with
+``nsub`` sub-steps per logged sample, the current command held (zero-order hold) over each
+controller period.
 
 Hub friction (Karnopp, evaluated in every RK4 stage): the viscous part is the model's D1
 (``joint_damping``); here the Coulomb part.  Outside the stick band |ω| >= v_s the friction
@@ -48,14 +50,28 @@ STIFF_LIMIT = 1.0
 
 
 @njit(cache=True, nogil=True)
-def drive_torque(i_cmd, ktg, k_tau, i_max):
-    """Joint torque (N m) of the current-driven motor: Ktg·k_τ·clip(i, ±i_max)."""
+def drive_torque_offset(i_cmd, ktg, k_tau, i_max, i_off):
+    """Joint torque (N m) of the current-driven motor with the drive's current offset
+    ``i_off`` (A): Ktg·k_τ·(clip(i, ±i_max) + i_off).
+
+    The offset adds after the clip: ``i_max`` is the limit the rig's software puts on the
+    command before the DAC, the offset arises downstream (DAC and amplifier), so it shifts
+    the delivered current even when the command is clipped.  A zero offset is not added at
+    all (the torque is then bit for bit Ktg·k_τ·clip(i, ±i_max))."""
     n = i_cmd.shape[0]
     tau = np.empty(n)
     for j in range(n):
         i = min(max(i_cmd[j], -i_max[j]), i_max[j])
+        if i_off[j] != 0.0:
+            i = i + i_off[j]
         tau[j] = ktg[j] * k_tau[j] * i
     return tau
+
+
+@njit(cache=True, nogil=True)
+def drive_torque(i_cmd, ktg, k_tau, i_max):
+    """Joint torque (N m) of the current-driven motor: Ktg·k_τ·clip(i, ±i_max)."""
+    return drive_torque_offset(i_cmd, ktg, k_tau, i_max, np.zeros(i_cmd.shape[0]))
 
 
 @njit(cache=True, nogil=True)
@@ -135,13 +151,14 @@ def _control(z, y, Ac, Bc, Cc, Dc, Bu, umax, uff_k):
 
 @njit(cache=True, nogil=True)
 def run_rig(
-    ad, ktg, k_tau, i_max, fc, fs, vs, c_sg, c_tip, quantum, use_sg,
+    ad, ktg, k_tau, i_max, i_off, fc, fs, vs, c_sg, c_tip, quantum, use_sg,
     Ac, Bc, Cc, Dc, Bu, umax, uff, ref, ratio, nsub, h_log, x0, z0, max_state,
 ):  # fmt: skip
     """Closed loop over ``ref.shape[0]`` logged samples.
 
-    Returns (out (n_log, 5n) = [hub encoder, strain reading, w(L)/L, current cmd, true hub],
-    status, index of the failing sample or -1).
+    ``i_off`` (n,): the drive's current offset (A), added to the clipped command
+    (:func:`drive_torque_offset`).  Returns (out (n_log, 5n) = [hub encoder, strain reading,
+    w(L)/L, current cmd, true hub], status, index of the failing sample or -1).
     """
     n, N = ad.n, ad.N
     n_log = ref.shape[0]
@@ -160,7 +177,7 @@ def run_rig(
             for i in range(n):
                 y[2 * n + i] = ref[j, i]
             u, z = _control(z, y, Ac, Bc, Cc, Dc, Bu, umax, uff[j // ratio])
-            tau_d = drive_torque(u, ktg, k_tau, i_max)
+            tau_d = drive_torque_offset(u, ktg, k_tau, i_max, i_off)
         _measure(x, n, N, c_sg, c_tip, quantum, True, ym)
         for i in range(n):
             out[j, i] = ym[i]
@@ -255,7 +272,7 @@ def rk4_step_lugre(x, tau_drive, h, ad, fc, fs, vs, s0, s1):
 
 @njit(cache=True, nogil=True)
 def run_rig_lugre(
-    ad, ktg, k_tau, i_max, fc, fs, vs, s0, s1, c_sg, c_tip, quantum, use_sg,
+    ad, ktg, k_tau, i_max, i_off, fc, fs, vs, s0, s1, c_sg, c_tip, quantum, use_sg,
     Ac, Bc, Cc, Dc, Bu, umax, uff, ref, ratio, nsub, max_sub, h_log, x0, z0, max_state,
 ):  # fmt: skip
     """:func:`run_rig` with LuGre hub friction: the plant state is x = [q, q̇, z] (2N + n,
@@ -286,7 +303,7 @@ def run_rig_lugre(
             for i in range(n):
                 y[2 * n + i] = ref[j, i]
             u, z = _control(z, y, Ac, Bc, Cc, Dc, Bu, umax, uff[j // ratio])
-            tau_d = drive_torque(u, ktg, k_tau, i_max)
+            tau_d = drive_torque_offset(u, ktg, k_tau, i_max, i_off)
         _measure(x, n, N, c_sg, c_tip, quantum, True, ym)
         for i in range(n):
             out[j, i] = ym[i]

@@ -33,7 +33,13 @@ from .. import _io, _validation
 from ..errors import ParameterError
 from .data import RigDataError, Run, data_digest, load_run, resolve
 from .plant import build_plant
-from .presets import RigParams, quanser_stage1, quanser_two_stage
+from .presets import (
+    CURRENT_LIMIT,
+    MAX_OFFSET_FRACTION,
+    RigParams,
+    quanser_stage1,
+    quanser_two_stage,
+)
 from .replay import (
     compare,
     dominant_frequency,
@@ -110,6 +116,13 @@ ACCEPTED = {
     "stribeck_velocity": (1e-4, 1.0),
 }
 STAGE2 = ("viscous_2", "coulomb_2", "damping_ratio_2", "torque_factor_2")
+#: name: (unit, lower, upper) of the parameters that a parameter file may hold but that are
+#: measured, not fitted (``identify`` refuses them): the drive's current offset of stage 1
+#: and stage 2 (:attr:`RigParams.current_offset`; measured minus commanded current, negative
+#: on the rig: docs/validation.md, "The drive's current offset"), within ±MAX_OFFSET_FRACTION
+#: of the 0.9-A current limit
+_OFF = MAX_OFFSET_FRACTION * CURRENT_LIMIT
+MEASURED = {"current_offset": ("A", -_OFF, _OFF), "current_offset_2": ("A", -_OFF, _OFF)}
 DEFAULT_PARAMETERS = (
     "ei_factor", "tip_inertia", "viscous", "coulomb", "stiction_factor", "damping_ratio",
     "torque_factor",
@@ -161,6 +174,13 @@ def values_of(p: RigParams) -> dict[str, float]:
             else {}
         ),
         **(_lugre_values(p) if p.friction_model == "lugre" else {}),
+        # measured, not fitted; named only where set (a zero offset is the model without one)
+        **({"current_offset": p.current_offset[0]} if p.current_offset[0] != 0.0 else {}),
+        **(
+            {"current_offset_2": p.current_offset[1]}
+            if p.n_joints == 2 and p.current_offset[1] != 0.0
+            else {}
+        ),
     }
 
 
@@ -184,16 +204,16 @@ def apply(p: RigParams, values: dict[str, float]) -> RigParams:
     ``ei_factor`` multiplies the datasheet EI of link 1; on the two-stage arm ``tip_inertia``
     (the stage-1 tip load's inertia about the tip) moves the housing inertia by its change.
     """
-    unknown = set(values) - set(PARAMETERS)
+    unknown = set(values) - set(PARAMETERS) - set(MEASURED)
     if unknown:
         raise ParameterError(
-            f"identification parameter(s) {sorted(unknown)} unknown; known: {list(PARAMETERS)}"
+            f"identification parameter(s) {sorted(unknown)} unknown; known: "
+            f"{list(PARAMETERS) + list(MEASURED)}"
         )
     two = p.n_joints == 2
-    if not two and set(values) & set(STAGE2):
-        raise ParameterError(
-            f"stage-2 parameters {sorted(set(values) & set(STAGE2))} need the two-stage arm"
-        )
+    stage2 = set(values) & {*STAGE2, "current_offset_2"}
+    if not two and stage2:
+        raise ParameterError(f"stage-2 parameters {sorted(stage2)} need the two-stage arm")
     base = quanser_two_stage() if two else quanser_stage1()
     link = p.arm.links[0]
     kw = {}
@@ -240,6 +260,12 @@ def apply(p: RigParams, values: dict[str, float]) -> RigParams:
         t = list(rkw.get("torque_factor", p.torque_factor))
         t[1] = values["torque_factor_2"]
         rkw["torque_factor"] = tuple(t)
+    if "current_offset" in values or "current_offset_2" in values:
+        o = list(p.current_offset)
+        o[0] = values.get("current_offset", o[0])
+        if two:
+            o[1] = values.get("current_offset_2", o[1])
+        rkw["current_offset"] = tuple(o)
     if p.friction_model == "lugre" or set(values) & set(LUGRE):
         # σ0 = F_c/z0 and σ1 = 2 ζ_b sqrt(σ0 J11) from the new F_c and J11: z0, ζ_b and v_s
         # stay as they were unless given
@@ -318,6 +344,17 @@ def _read_parameters(path: Path) -> dict[str, float]:
         raise RigDataError(f"{where} has no [parameters] table")
     out = {}
     for k, val in vals.items():
+        if k in MEASURED:
+            unit, lo, hi = MEASURED[k]
+            x = val if isinstance(val, int | float) and not isinstance(val, bool) else None
+            if x is None or not (math.isfinite(x) and lo <= x <= hi):
+                raise RigDataError(
+                    f"{where}: {k} must be a finite number within [{lo:g}, {hi:g}] ({unit}, "
+                    f"|offset| <= {MAX_OFFSET_FRACTION:g} x the {CURRENT_LIMIT:g}-A current "
+                    f"limit), got {val!r}"
+                )
+            out[k] = float(x)
+            continue
         if k not in PARAMETERS:
             raise RigDataError(
                 f"{where}: " + _validation.unknown_key_message(k, PARAMETERS, "[parameters]")
@@ -351,7 +388,9 @@ def load_params(path: str | Path, n_stages: int = 1) -> RigParams:
     if _friction_model_of(path, vals) == "lugre":  # the LuGre values it lacks: the start's
         vals = {**LUGRE_START, **vals}
     base = quanser_two_stage() if n_stages == 2 else quanser_stage1()
-    vals = {k: v for k, v in vals.items() if n_stages == 2 or k not in STAGE2}
+    vals = {
+        k: v for k, v in vals.items() if n_stages == 2 or k not in (*STAGE2, "current_offset_2")
+    }
     if n_stages == 2 and "tip_inertia" in vals:
         # on the two-stage arm the tip inertia moves the housing inertia, which must stay >= 0
         low = quanser_stage1().arm.payload_inertia - base.housing_inertia
@@ -589,6 +628,13 @@ def identify(
             "(stage-1 step runs for the default one stage)"
         )
     names = tuple(names)
+    measured = [n for n in names if n in MEASURED]
+    if measured:
+        raise ParameterError(
+            f"identify: {measured} (A) are measured, not fitted (the drive's current offset "
+            "comes from the logged current); set them in the base parameters "
+            "(RigParams.current_offset) instead"
+        )
     unknown = [n for n in names if n not in PARAMETERS]
     if unknown or not names:
         raise ParameterError(f"identify: unknown parameters {unknown}; known: {list(PARAMETERS)}")
@@ -689,6 +735,11 @@ def identify(
     )
 
 
+def _offsets_of(p: RigParams) -> dict[str, float]:
+    """The nonzero current offsets of ``p`` as [parameters] entries (measured, not fitted)."""
+    return {k: v for k, v in values_of(p).items() if k in MEASURED}
+
+
 def identified_toml(ident: Identification) -> str:
     doc = {
         "preset": "quanser_two_stage" if ident.params.n_joints == 2 else "quanser_stage1",
@@ -696,8 +747,11 @@ def identified_toml(ident: Identification) -> str:
         "note": "flexarm identify: output-error fit of stage-1 parameters; 95 % intervals "
         "from the cluster-robust sandwich covariance over 0.5-s time blocks of the runs",
         "train": list(ident.train),
-        "parameters": dict(ident.values),
-        "units": {n: PARAMETERS[n][0] for n in ident.names},
+        "parameters": {**ident.values, **_offsets_of(ident.params)},
+        "units": {
+            **{n: PARAMETERS[n][0] for n in ident.names},
+            **{n: MEASURED[n][0] for n in _offsets_of(ident.params)},
+        },
         "initial": dict(ident.initial),
         "ci95": {n: {"low": lo, "high": hi} for n, (lo, hi) in ident.ci95.items()},
         "sigma_log": dict(ident.sigma_log),

@@ -30,6 +30,7 @@ class Plant(NamedTuple):
     sigma1: np.ndarray | None = None  # (n,) N m s/rad
     stribeck_velocity: float = 0.01  # rad/s
     minv_diag: np.ndarray | None = None  # (n,) (M⁻¹)_jj at q = 0, 1/(kg m²)
+    current_offset: np.ndarray | None = None  # (n,) A, the drive's current offset (None: 0)
 
 
 def sensor_rows(arm: FlexibleArm) -> tuple[np.ndarray, np.ndarray]:
@@ -95,6 +96,7 @@ def build_plant(p: RigParams) -> Plant:
         s1,
         float(p.stribeck_velocity),
         minv,
+        f(p.current_offset, float),
     )
 
 

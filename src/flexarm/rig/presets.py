@@ -71,6 +71,10 @@ CURRENT_LIMIT = 0.9  # A
 ENCODER_LINES = 1024  # quadrature: 4 counts per line
 ZETA = 0.01  # [A]
 
+#: the largest |current_offset| a RigParams accepts, as a fraction of the joint's current limit
+#: (0.09 A at the rig's 0.9 A; the rig's measured offsets are 9-23 mA, 1-3 % of it)
+MAX_OFFSET_FRACTION = 0.1
+
 SENSORS = ("strain", "tip")
 FRICTION_MODELS = ("karnopp", "lugre")
 
@@ -131,6 +135,15 @@ class RigParams:
         0 <= σ1 <= 4 sqrt(2e) F_c / v_s (:func:`flexarm.sim.effects.lugre_passivity_limit`).
     stribeck_velocity : rad/s
         LuGre v_s (> 0): width of the Stribeck curve and of the micro-damping.
+    current_offset : per joint, A
+        The drive's current offset i_off: the delivered current is
+        clip(i_cmd, ±current_limit) + i_off, so the joint torque is
+        Ktg·k_τ·(clip(i_cmd, ±current_limit) + i_off).  It adds after the clip: the limit
+        is the rig software's saturation of the command, the offset arises downstream of it
+        (DAC, amplifier).  Finite, |i_off| <= :data:`MAX_OFFSET_FRACTION` of the joint's
+        current limit (an offset, not a second command); default 0 (none).  The rig's
+        measured current sits 9-16 mA (stage 1) below the command (docs/validation.md, "The
+        drive's current offset").
     """
 
     arm: ArmParams
@@ -147,6 +160,7 @@ class RigParams:
     bristle_stiffness: tuple[float, ...] = 0.0  # a number: the same on every joint
     bristle_damping: tuple[float, ...] = 0.0
     stribeck_velocity: float = 0.01
+    current_offset: tuple[float, ...] = 0.0  # a number: the same on every joint
     name: str = dataclasses.field(default="", compare=False)
 
     def __post_init__(self):
@@ -204,6 +218,18 @@ class RigParams:
             "stribeck_velocity",
             v.positive(who, "stribeck_velocity", self.stribeck_velocity, "rad/s"),
         )
+        s(
+            self,
+            "current_offset",
+            _tup(who, "current_offset", self.current_offset, n, "A", v.finite),
+        )
+        for j, (off, lim) in enumerate(zip(self.current_offset, self.current_limit, strict=True)):
+            if abs(off) > MAX_OFFSET_FRACTION * lim:
+                raise ParameterError(
+                    f"{who}.current_offset[{j}] must satisfy |offset| <= "
+                    f"{MAX_OFFSET_FRACTION:g} x current_limit[{j}] = {MAX_OFFSET_FRACTION * lim:g} "
+                    f"(A): an offset of the drive, not a command, got {off!r}"
+                )
         if self.friction_model == "lugre":
             check_lugre(
                 who,

@@ -117,18 +117,19 @@ def simulate_run(
             row = pl.c_sg[j] if pl.use_sg else pl.c_tip[j]
             x0[sl.start] = run.deflection[0, j] / row[sl.start]
     uff = _uff(run, c, ratio)[: (n_log + ratio - 1) // ratio]
+    i_off = np.zeros(n) if pl.current_offset is None else pl.current_offset
     if pl.lugre:
         # the bristle state z starts at 0 (the bristles' load before the log is unknown)
         x0 = np.concatenate([x0, np.zeros(n)])
         out, status, _ = _loop.run_rig_lugre(
-            pl.ad, pl.ktg, pl.k_tau, pl.i_max, pl.fc, pl.fs, pl.stribeck_velocity, pl.sigma0,
+            pl.ad, pl.ktg, pl.k_tau, pl.i_max, i_off, pl.fc, pl.fs, pl.stribeck_velocity, pl.sigma0,
             pl.sigma1, pl.c_sg, pl.c_tip, pl.quantum, pl.use_sg, c.Ac, c.Bc, c.Cc, c.Dc, c.Bu,
             c.umax, uff, ref, ratio, lugre_substeps(pl, dt), MAX_ADAPTIVE_SUBSTEPS, dt, x0, c.z0,
             MAX_STATE,
         )  # fmt: skip
     else:
         out, status, _ = _loop.run_rig(
-            pl.ad, pl.ktg, pl.k_tau, pl.i_max, pl.fc, pl.fs, pl.vs, pl.c_sg, pl.c_tip, pl.quantum,
+            pl.ad, pl.ktg, pl.k_tau, pl.i_max, i_off, pl.fc, pl.fs, pl.vs, pl.c_sg, pl.c_tip, pl.quantum,
             pl.use_sg, c.Ac, c.Bc, c.Cc, c.Dc, c.Bu, c.umax, uff,
             ref, ratio, SUBSTEPS, dt, x0, c.z0, MAX_STATE,
         )  # fmt: skip
