@@ -13,7 +13,7 @@ from .. import _io
 
 def _cmd_replay(args) -> int:
     from .data import load_run, resolve
-    from .identify import default_params, load_params
+    from .params import default_params, load_params
     from .replay import replay
 
     path = resolve(args.file)

@@ -37,6 +37,7 @@ from .params import (  # noqa: F401 - the parameter files, re-exported for ident
     BOUND_SLACK,
     LUGRE,
     LUGRE_START,
+    MEASURED,
     PARAMETERS,
     SHIPPED,
     STAGE2,
@@ -53,7 +54,11 @@ from .params import (  # noqa: F401 - the parameter files, re-exported for ident
     values_of,
 )
 from .plant import build_plant
-from .presets import RigParams, quanser_stage1, quanser_two_stage
+from .presets import (
+    RigParams,
+    quanser_stage1,
+    quanser_two_stage,
+)
 from .replay import (
     compare,
     dominant_frequency,
@@ -266,6 +271,13 @@ def identify(
             "(stage-1 step runs for the default one stage)"
         )
     names = tuple(names)
+    measured = [n for n in names if n in MEASURED]
+    if measured:
+        raise ParameterError(
+            f"identify: {measured} (A) are measured, not fitted (the drive's current offset "
+            "comes from the logged current); set them in the base parameters "
+            "(RigParams.current_offset) instead"
+        )
     unknown = [n for n in names if n not in PARAMETERS]
     if unknown or not names:
         raise ParameterError(f"identify: unknown parameters {unknown}; known: {list(PARAMETERS)}")
@@ -366,6 +378,11 @@ def identify(
     )
 
 
+def _offsets_of(p: RigParams) -> dict[str, float]:
+    """The nonzero current offsets of ``p`` as [parameters] entries (measured, not fitted)."""
+    return {k: v for k, v in values_of(p).items() if k in MEASURED}
+
+
 def identified_toml(ident: Identification) -> str:
     doc = {
         "preset": "quanser_two_stage" if ident.params.n_joints == 2 else "quanser_stage1",
@@ -373,8 +390,11 @@ def identified_toml(ident: Identification) -> str:
         "note": "flexarm identify: output-error fit of stage-1 parameters; 95 % intervals "
         "from the cluster-robust sandwich covariance over 0.5-s time blocks of the runs",
         "train": list(ident.train),
-        "parameters": dict(ident.values),
-        "units": {n: PARAMETERS[n][0] for n in ident.names},
+        "parameters": {**ident.values, **_offsets_of(ident.params)},
+        "units": {
+            **{n: PARAMETERS[n][0] for n in ident.names},
+            **{n: MEASURED[n][0] for n in _offsets_of(ident.params)},
+        },
         "initial": dict(ident.initial),
         "ci95": {n: {"low": lo, "high": hi} for n, (lo, hi) in ident.ci95.items()},
         "sigma_log": dict(ident.sigma_log),
