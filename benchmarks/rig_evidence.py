@@ -124,37 +124,43 @@ def amplifier_fit(c: np.ndarray, m: np.ndarray):
                          bounds=([0.5, 1e-5, -0.2, 0], [1.5, 0.05, 0.2, 5]))  # fmt: skip
 
 
-def amplifier() -> dict:
-    res = {}
+def current_fits():
+    """(run, stage j, commanded c, measured m, the amplifier fit) of every stage of the two
+    runs that log both currents."""
     for name in ("lqr_full_10deg.mat", "fsf"):
         r = load_run(data_dir() / name)
         for j in range(2):
             c, m = r.current_cmd[:, j], r.current_meas[:, j]
-            s = amplifier_fit(c, m)
-            g, tau, off, dl = s.x
-            b, a = butter(4, 50 * 2 * DT)
-            noise = m - filtfilt(b, a, m)
-            rms_c = float(np.sqrt(np.mean(c**2)))
-            entry = {
-                "gain": float(g),
-                "lag_ms": float(tau * 1e3),
-                "delay_ms": float(dl * DT * 1e3),
-                "offset_mA": float(off * 1e3),
-                "residual_rel": float(np.sqrt(np.mean(s.fun**2)) / rms_c),
-                "noise_rel": float(np.sqrt(np.mean(noise**2)) / rms_c),
-                "raw_rel": float(np.sqrt(np.mean((m - c) ** 2)) / rms_c),
-                "max_abs_cmd_A": float(np.abs(c).max()),
-                "max_abs_meas_A": float(np.abs(m).max()),
-            }
-            if j == 0:
-                w = savgol_filter(r.hub[:, 0], 15, 2, deriv=1, delta=DT)
-                e = s.fun
-                entry["residual_mA_by_speed"] = {
-                    f"{lo}-{hi} rad/s": float(np.sqrt(np.mean(e[(abs(w) >= lo) & (abs(w) < hi)] ** 2)) * 1e3)
-                    for lo, hi in ((0, 0.5), (0.5, 1.0), (1.0, 1.5))
-                    if np.sum((abs(w) >= lo) & (abs(w) < hi)) > 20
-                }  # fmt: skip
-            res[f"{r.name} stage {j + 1}"] = entry
+            yield r, j, c, m, amplifier_fit(c, m)
+
+
+def amplifier() -> dict:
+    res = {}
+    for r, j, c, m, s in current_fits():
+        g, tau, off, dl = s.x
+        b, a = butter(4, 50 * 2 * DT)
+        noise = m - filtfilt(b, a, m)
+        rms_c = float(np.sqrt(np.mean(c**2)))
+        entry = {
+            "gain": float(g),
+            "lag_ms": float(tau * 1e3),
+            "delay_ms": float(dl * DT * 1e3),
+            "offset_mA": float(off * 1e3),
+            "residual_rel": float(np.sqrt(np.mean(s.fun**2)) / rms_c),
+            "noise_rel": float(np.sqrt(np.mean(noise**2)) / rms_c),
+            "raw_rel": float(np.sqrt(np.mean((m - c) ** 2)) / rms_c),
+            "max_abs_cmd_A": float(np.abs(c).max()),
+            "max_abs_meas_A": float(np.abs(m).max()),
+        }
+        if j == 0:
+            w = savgol_filter(r.hub[:, 0], 15, 2, deriv=1, delta=DT)
+            e = s.fun
+            entry["residual_mA_by_speed"] = {
+                f"{lo}-{hi} rad/s": float(np.sqrt(np.mean(e[(abs(w) >= lo) & (abs(w) < hi)] ** 2)) * 1e3)
+                for lo, hi in ((0, 0.5), (0.5, 1.0), (1.0, 1.5))
+                if np.sum((abs(w) >= lo) & (abs(w) < hi)) > 20
+            }  # fmt: skip
+        res[f"{r.name} stage {j + 1}"] = entry
     return res
 
 
@@ -461,36 +467,30 @@ def offset_evidence() -> dict:
     its fit value, its mean and spread in 2-s windows while the hub rests (|θ̇_h| < 0.02
     rad/s), and its mean by the command's sign, by hub speed and by hub side."""
     out = {}
-    for name in ("lqr_full_10deg.mat", "fsf"):
-        r = load_run(data_dir() / name)
-        for j in range(2):
-            c, m = r.current_cmd[:, j], r.current_meas[:, j]
-            s = amplifier_fit(c, m)
-            g, tau, off, dl = s.x
-            t = np.arange(c.size)
-            d = (m - g * _lag1(np.interp(t - dl, t, c), tau)) * 1e3
-            w = savgol_filter(r.hub[:, j], 15, 2, deriv=1, delta=DT)
-            rest = np.abs(w) < 0.02
-            win = round(2.0 / DT)
-            means = [float(d[k : k + win][rest[k : k + win]].mean())
-                     for k in range(0, c.size - win + 1, win) if rest[k : k + win].sum() > 50]  # fmt: skip
-            sel = {
-                "command > +10 mA": c > 0.01, "command < -10 mA": c < -0.01,
-                "|command| < 10 mA": np.abs(c) < 0.01, "hub at rest": rest,
-                "hub speed >= 0.02 rad/s": ~rest, "hub angle > 0": r.hub[:, j] > 0,
-                "hub angle < 0": r.hub[:, j] < 0,
-            }  # fmt: skip
-            out[f"{r.name} stage {j + 1}"] = {
-                "offset_mA": float(off * 1e3),
-                "offset_A": float(off),
-                "mean_raw_mA": float(np.mean(m - c) * 1e3),
-                "rest_2s_window_means_mA": means,
-                "rest_2s_window_mean_range_mA": [min(means), max(means)],
-                "rest_std_mA": float(d[rest].std()),
-                "by": {
-                    k: [float(d[v].mean()), int(v.sum())] for k, v in sel.items() if v.sum() > 20
-                },
-            }
+    for r, j, c, m, s in current_fits():
+        g, tau, off, dl = s.x
+        t = np.arange(c.size)
+        d = (m - g * _lag1(np.interp(t - dl, t, c), tau)) * 1e3
+        w = savgol_filter(r.hub[:, j], 15, 2, deriv=1, delta=DT)
+        rest = np.abs(w) < 0.02
+        win = round(2.0 / DT)
+        means = [float(d[k : k + win][rest[k : k + win]].mean())
+                 for k in range(0, c.size - win + 1, win) if rest[k : k + win].sum() > 50]  # fmt: skip
+        sel = {
+            "command > +10 mA": c > 0.01, "command < -10 mA": c < -0.01,
+            "|command| < 10 mA": np.abs(c) < 0.01, "hub at rest": rest,
+            "hub speed >= 0.02 rad/s": ~rest, "hub angle > 0": r.hub[:, j] > 0,
+            "hub angle < 0": r.hub[:, j] < 0,
+        }  # fmt: skip
+        out[f"{r.name} stage {j + 1}"] = {
+            "offset_mA": float(off * 1e3),
+            "offset_A": float(off),
+            "mean_raw_mA": float(np.mean(m - c) * 1e3),
+            "rest_2s_window_means_mA": means,
+            "rest_2s_window_mean_range_mA": [min(means), max(means)],
+            "rest_std_mA": float(d[rest].std()),
+            "by": {k: [float(d[v].mean()), int(v.sum())] for k, v in sel.items() if v.sum() > 20},
+        }
     return out
 
 

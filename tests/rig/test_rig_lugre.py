@@ -41,6 +41,7 @@ def test_karnopp_default_replays_as_before(name):
     run = load_run(path)
     p = idf.default_params(run.n_stages)
     assert p.friction_model == "karnopp"
+    assert p.current_offset == (0.0,) * run.n_stages  # no drive offset either (test_rig_offset)
     c = rp.compare(run, rp.simulate_run(run, p))
     got = {**c["fit"], **c["predicted"]}
     for k, v in KARNOPP_BEFORE[name].items():

@@ -11,7 +11,7 @@ import pytest
 
 from flexarm.errors import ParameterError
 from flexarm.model import ArmParams, LinkParams
-from flexarm.rig import _loop, data_dir, load_run, quanser_stage1, quanser_two_stage
+from flexarm.rig import _loop, quanser_stage1, quanser_two_stage
 from flexarm.rig import identify as idf
 from flexarm.rig import replay as rp
 from flexarm.rig.data import RigDataError, Run
@@ -115,30 +115,6 @@ def test_offset_is_a_constant_current_below_the_clip(friction):
         c = rp.simulate_run(_open_run(2.0, t_final=0.3), base.replace(current_offset=o), "open")
         d = rp.simulate_run(_open_run(0.9 + o, t_final=0.3), base, mode="open")
         assert np.array_equal(c.hub, d.hub)
-
-
-#: replay metrics before the offset existed (commit 077194b, the shipped parameters):
-#: offset 0 (the default) must give them bit for bit
-BEFORE = {
-    "lqg_step_10deg_run01": {"nrmse_hub_angle": 0.038817303880674815,
-                             "nrmse_deflection": 0.10616094413367966},
-    "hinf_step_neg_10deg_run01": {"nrmse_hub_angle": 0.1482683423201604,
-                                  "nrmse_deflection": 0.11323397035085653},
-    "lqr_full_10deg": {"nrmse_hub_angle": 0.012984545718708074,
-                       "nrmse_deflection": 0.11248344960168358,
-                       "nrmse_hub_angle_2": 0.08293420873664031},
-}  # fmt: skip
-
-
-@pytest.mark.parametrize("name", list(BEFORE))
-def test_zero_offset_replays_bit_for_bit_as_before(name):
-    path = data_dir() / ("lqr_full_10deg.mat" if name == "lqr_full_10deg" else f"steps/{name}.mat")
-    run = load_run(path)
-    p = idf.default_params(run.n_stages)
-    assert p.current_offset == (0.0,) * run.n_stages
-    c = rp.compare(run, rp.simulate_run(run, p))
-    for k, v in BEFORE[name].items():
-        assert c["fit"][k] == v, k
 
 
 def test_bad_offsets_are_named_errors():
