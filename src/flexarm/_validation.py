@@ -13,16 +13,6 @@ import numpy as np
 
 from .errors import DimensionError, ParameterError
 
-#: the one name of each quantity, and the old names that still work for this release
-RENAMED = {
-    "control_period": "sample_period",  # Gym: Ts, the sample period (s)
-    "episode_length": "t_final",  # Gym: T, the final time (s)
-    "period": "sample_period",  # rig controllers (s)
-    "dt": "sample_period",  # rig derivative filter, rig log analysis (s), not an RK4 step
-    "Ts": "sample_period",  # ClosedLoop.Ts
-}
-
-
 def renamed(owner: str, new: str, value, old: str, old_value, default=None, stacklevel: int = 3):
     """The value of parameter ``new`` where ``old`` is its deprecated name: ``old_value``
     (with a DeprecationWarning) when only the old name was given, ``default`` when
