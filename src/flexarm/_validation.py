@@ -13,6 +13,7 @@ import numpy as np
 
 from .errors import DimensionError, ParameterError
 
+
 def renamed(owner: str, new: str, value, old: str, old_value, default=None, stacklevel: int = 3):
     """The value of parameter ``new`` where ``old`` is its deprecated name: ``old_value``
     (with a DeprecationWarning) when only the old name was given, ``default`` when
