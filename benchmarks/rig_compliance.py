@@ -47,8 +47,6 @@ from flexarm.rig.replay import (
     Status,
     _ratio,
     _uff,
-    compare,
-    simulate_lumped,
     simulate_run,
 )
 
@@ -291,40 +289,10 @@ def training_cost(values: dict, comp: Compliance | None) -> float:
 
 def heldout(values: dict, comp: Compliance | None) -> dict:
     """rig_evidence.heldout (the same criteria, the six left-out runs) with the compliant joint."""
-    p = idf.apply(quanser_stage1(), values)
-    sim = _sim(p, comp)
-    rows = {}
-    for name in idf.DEFAULT_VALIDATE:
-        run = load_run(resolve(name))
-        pred = sim(run)
-        c, lump = compare(run, pred), compare(run, simulate_lumped(run))
-        m, q = c["measured"], c["predicted"]
-        rows[name] = {
-            "nrmse_deflection": c["fit"]["nrmse_deflection"],
-            "nrmse_hub": c["fit"]["nrmse_hub_angle"],
-            "hub_le_lumped": c["fit"]["nrmse_hub_angle"] <= lump["fit"]["nrmse_hub_angle"],
-            "resonance_rel_err": abs(q["resonance_hz"] / m["resonance_hz"] - 1)
-            if q["resonance_hz"] else 1.0,
-            "peak_rel_err": abs(q["max_abs_deflection"] / m["max_abs_deflection"] - 1),
-            "sse_err_deg": abs(math.degrees(q["steady_state_error"] - m["steady_state_error"])),
-            "final_hub_err_deg": math.degrees(
-                float(np.mean(pred.hub[-250:, 0]) - np.mean(run.hub[-250:, 0]))
-            ),
-        }  # fmt: skip
-    col = {k: [r[k] for r in rows.values()] for k in next(iter(rows.values()))}
-    summary = {
-        "deflection_nrmse_mean": float(np.mean(col["nrmse_deflection"])),
-        "deflection_nrmse_max": max(col["nrmse_deflection"]),
-        "hub_nrmse_mean": float(np.mean(col["nrmse_hub"])),
-        "hub_le_lumped": sum(col["hub_le_lumped"]),
-        "resonance_within_5pct": sum(v <= 0.05 for v in col["resonance_rel_err"]),
-        "resonance_err_max": max(col["resonance_rel_err"]),
-        "peak_within_30pct": sum(v <= 0.3 for v in col["peak_rel_err"]),
-        "peak_err_mean": float(np.mean(col["peak_rel_err"])),
-        "sse_within_0.5deg": sum(v <= 0.5 for v in col["sse_err_deg"]),
-        "sse_err_mean_deg": float(np.mean(col["sse_err_deg"])),
-    }
-    return {"summary": summary, "runs": rows}
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import rig_evidence
+
+    return rig_evidence.heldout(values, lambda p: _sim(p, comp))
 
 
 def ringing_decay(values: dict, comp: Compliance | None) -> dict:

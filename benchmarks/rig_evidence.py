@@ -322,17 +322,21 @@ STARTS = {
 }  # fmt: skip
 
 
-def heldout(values: dict) -> dict:
-    """Left-out metrics of one candidate: per run and summarised against issue 19's criteria."""
+def heldout(values: dict, simulator=None) -> dict:
+    """Left-out metrics of one candidate: per run and summarised against issue 19's criteria.
+    ``simulator(p)`` gives the function run -> Prediction of another model of the rig with
+    parameters p (default: flexarm's replay, ``simulate_run``)."""
     from flexarm.rig import identify as idf
     from flexarm.rig.data import resolve
     from flexarm.rig.replay import compare, simulate_lumped
 
     p = idf.apply(quanser_stage1(), values)
+    sim = (lambda run: simulate_run(run, p)) if simulator is None else simulator(p)
     rows = {}
     for name in idf.DEFAULT_VALIDATE:
         run = load_run(resolve(name))
-        c, lump = compare(run, simulate_run(run, p)), compare(run, simulate_lumped(run))
+        pred = sim(run)
+        c, lump = compare(run, pred), compare(run, simulate_lumped(run))
         m, q = c["measured"], c["predicted"]
         rows[name] = {
             "nrmse_deflection": c["fit"]["nrmse_deflection"],
@@ -342,6 +346,9 @@ def heldout(values: dict) -> dict:
             if q["resonance_hz"] else 1.0,
             "peak_rel_err": abs(q["max_abs_deflection"] / m["max_abs_deflection"] - 1),
             "sse_err_deg": abs(math.degrees(q["steady_state_error"] - m["steady_state_error"])),
+            "final_hub_err_deg": math.degrees(
+                float(np.mean(pred.hub[-250:, 0]) - np.mean(run.hub[-250:, 0]))
+            ),
         }  # fmt: skip
     col = {k: [r[k] for r in rows.values()] for k in next(iter(rows.values()))}
     summary = {
