@@ -5,6 +5,7 @@
     python benchmarks/rig_evidence.py --lugre [OUT.json]          # (g), LuGre hub friction
     python benchmarks/rig_evidence.py --offset [OUT.json]         # (h), the current offset
     python benchmarks/rig_evidence.py --offset-refit [OUT.json]   # (h), refits with it fixed
+    python benchmarks/rig_evidence.py --start-e [OUT.json]        # (i), a physical start E
 
 Prints a markdown report (the numbers of docs/validation.md, "Evidence from the data") and,
 with OUT.json, writes them as JSON.  Only the shipped data and the rig model are used:
@@ -25,10 +26,10 @@ with OUT.json, writes them as JSON.  Only the shipped data and the rig model are
     swing (the hub-clamped mode's free decay; log decrement).
 (e) strain-gauge dynamics / a tip-load mode: spectral peaks of θ_t above the first mode in
     the same rest windows, relative to the first mode's peak.
-(f) ``--multistart``: the physically bounded fit from four evidence-based starts (Coulomb
+(f) ``--multistart``: the physically bounded fit from the evidence-based starts A-D (Coulomb
     0.4-0.9 N m, stiction 1.3-2.5 F_c, torque factor 0.75-1, ζ 0.01-0.02), every candidate
     judged on the left-out runs (deflection and hub NRMSE, resonance, peak deflection,
-    steady-state error) beside the unbounded fit of issue 17.
+    steady-state error) beside the unbounded fit of issue 17; since (i) also from its start E.
 (g) ``--lugre``: the same bounded fit with the LuGre hub friction (RigParams.friction_model
     "lugre": the seven default parameters plus the pre-sliding displacement, the bristle
     damping ratio and the Stribeck velocity, :data:`flexarm.rig.identify.LUGRE`) from the
@@ -39,6 +40,10 @@ with OUT.json, writes them as JSON.  Only the shipped data and the rig model are
     shipped parameters and to (f)'s bounded end points A-D, judged on the left-out runs as in
     (f) (with the opposite sign as a control), and the two-stage runs replayed with their
     own measured offsets.
+(i) ``--start-e``: physical candidates around the compliance pass's friction-scan point
+    (k_τ 0.75, EI, tip and viscous at the shipped values; ζ 0.02 / 0.035 / 0.05, F_c 0.9 /
+    1.0 / 1.1 N m, F_s/F_c 1 / 1.2), each scored by its TRAINING cost and judged on the
+    left-out runs; the bounded fit of (f) from the one of least training cost (start "E").
 """
 
 from __future__ import annotations
@@ -319,6 +324,11 @@ STARTS = {
           "stiction_factor": 2.5, "damping_ratio": 0.02, "torque_factor": 0.75},
     "D": {"ei_factor": 1.08, "tip_inertia": 0.08, "viscous": 2.5, "coulomb": 0.8,
           "stiction_factor": 1.8, "damping_ratio": 0.01, "torque_factor": 1.0},
+    # (i) the physical candidate of least training cost of --start-e (issue 19, sixth pass):
+    # EI, tip and viscous at the shipped values, k_τ 0.75, ζ 0.05, F_c = F_s = 1.1 N m
+    "E": {"ei_factor": OLD_FIT["ei_factor"], "tip_inertia": OLD_FIT["tip_inertia"],
+          "viscous": OLD_FIT["viscous"], "coulomb": 1.1, "stiction_factor": 1.0,
+          "damping_ratio": 0.05, "torque_factor": 0.75},
 }  # fmt: skip
 
 
@@ -368,8 +378,9 @@ def heldout(values: dict, simulator=None) -> dict:
 
 def multistart(max_nfev: int = 60) -> dict:
     """(f) the bounded fit (default parameters, four training runs) from each of :data:`STARTS`
-    (the rest of each start: EI 1.05, tip 0.091, viscous 1.0), each candidate judged on the
-    LEFT-OUT runs, beside the unbounded fit of issue 17 (:data:`OLD_FIT`)."""
+    (the rest of each start: EI 1.05, tip 0.091, viscous 1.0; E, section (i)'s, names its
+    own), each candidate judged on the LEFT-OUT runs, beside the unbounded fit of issue 17
+    (:data:`OLD_FIT`)."""
     from flexarm.rig import identify as idf
 
     base = {"ei_factor": 1.05, "tip_inertia": 0.091, "viscous": 1.0}
@@ -593,7 +604,68 @@ def offset_refit(max_nfev: int = 60) -> dict:
     return out
 
 
+# ------------------------------------------------------------------ (i) a physical start
+#: (i) the physical values of the compliance pass's friction scan (docs/validation.md, "The
+#: drive's compliance"): EI, tip inertia and viscous at the shipped fit's values, k_τ 0.75
+#: (the lower end of the drive's 0.75-1), modal damping from the free decay (d)
+PHYSICAL = {"ei_factor": OLD_FIT["ei_factor"], "tip_inertia": OLD_FIT["tip_inertia"],
+            "viscous": OLD_FIT["viscous"], "torque_factor": 0.75}  # fmt: skip
+#: (i) the grid around it: ζ from the free decay (0.02) to the physical upper bound (0.05),
+#: F_c ±10 % about the held torques' 1 N m (b), F_s = F_c or 1.2 F_c
+PHYSICAL_GRID = {"damping_ratio": (0.02, 0.035, 0.05), "coulomb": (0.9, 1.0, 1.1),
+                 "stiction_factor": (1.0, 1.2)}  # fmt: skip
+
+
+def training_cost(values: dict) -> float:
+    """identify's cost 0.5 Σ r² of ``values`` on the four training runs (its own residual)."""
+    from flexarm.rig import identify as idf
+    from flexarm.rig.data import resolve
+
+    p = idf.apply(quanser_stage1(), values)
+    r = np.concatenate([idf._residual(load_run(resolve(n)), p, None) for n in idf.DEFAULT_TRAIN])
+    return 0.5 * float(r @ r)
+
+
+def physical_start(max_nfev: int = 60) -> dict:
+    """(i) every candidate of :data:`PHYSICAL_GRID` scored by its TRAINING cost and judged on
+    the left-out runs (:func:`heldout`); the bounded fit of (f) from the one of least
+    training cost (start "E"), its end point judged the same way."""
+    import itertools
+
+    from flexarm.rig import identify as idf
+
+    out = {"candidates": {}}
+    names = list(PHYSICAL_GRID)
+    for combo in itertools.product(*PHYSICAL_GRID.values()):
+        v = {**PHYSICAL, **dict(zip(names, combo, strict=True))}
+        key = " ".join(f"{n}={x:g}" for n, x in zip(names, combo, strict=True))
+        out["candidates"][key] = {**heldout(v), "cost": training_cost(v)}
+        sm = out["candidates"][key]["summary"]
+        print(f"{key}: cost {out['candidates'][key]['cost']:.4f}; "
+              + ", ".join(f"{a} {b:.4g}" for a, b in sm.items()), flush=True)  # fmt: skip
+    best = min(out["candidates"], key=lambda k: out["candidates"][k]["cost"])
+    start = out["candidates"][best]["values"]
+    out["best"] = best
+    out["best_is_STARTS_E"] = start == STARTS["E"]
+    ident = idf.identify(list(idf.DEFAULT_TRAIN), initial=start, max_nfev=max_nfev)
+    out["E"] = {**heldout(ident.values), "start": start, "cost": ident.cost,
+                "nfev": ident.nfev, "converged": ident.converged,
+                "on_bound": [
+                    n for n, v in ident.values.items()
+                    if min(abs(math.log(v / idf.PARAMETERS[n][1])),
+                           abs(math.log(v / idf.PARAMETERS[n][2]))) < 0.01]}  # fmt: skip
+    print("E", json.dumps({k: out["E"][k] for k in ("values", "summary", "cost", "nfev",
+                                                   "converged", "on_bound")}), flush=True)  # fmt: skip
+    return out
+
+
 def main(argv: list[str]) -> dict:
+    if argv[:1] == ["--start-e"]:  # (i), the physical grid and the fit from its best (minutes)
+        out = {"i_physical_start": physical_start()}
+        if argv[1:]:
+            with open(argv[1], "w") as f:
+                json.dump(out, f, indent=1)
+        return out
     if argv[:1] == ["--offset-refit"]:  # (h), the refits with the offset fixed (minutes)
         out = {"h_offset_refit": offset_refit()}
         if argv[1:]:
