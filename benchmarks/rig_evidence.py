@@ -659,39 +659,36 @@ def physical_start(max_nfev: int = 60) -> dict:
     return out
 
 
+#: option -> (output key, section, print the JSON): each runs one section alone and writes
+#: its JSON to the optional file after it
+OPTIONS = {
+    # (i), the physical grid and the fit from its best (minutes)
+    "--start-e": ("i_physical_start", lambda rest: physical_start(), False),
+    # (h), the refits with the offset fixed (minutes)
+    "--offset-refit": ("h_offset_refit", lambda rest: offset_refit(), False),
+    # (h) alone, about a minute
+    "--offset": ("h_offset", lambda rest: offset_judgement(), True),
+    # (g) alone; --lugre OUT.json [START ...]: those starts
+    "--lugre": ("g_lugre", lambda rest: multistart_lugre(starts=rest[1:] or None), False),
+    # (f) alone: the bounded fits from STARTS, about 2 min each
+    "--multistart": ("f_multistart", lambda rest: multistart(), True),
+}
+
+
+def _write(out: dict, path: str | None, echo: bool) -> dict:
+    if echo:
+        print(json.dumps(out, indent=1))
+    if path:
+        with open(path, "w") as f:
+            json.dump(out, f, indent=1)
+    return out
+
+
 def main(argv: list[str]) -> dict:
-    if argv[:1] == ["--start-e"]:  # (i), the physical grid and the fit from its best (minutes)
-        out = {"i_physical_start": physical_start()}
-        if argv[1:]:
-            with open(argv[1], "w") as f:
-                json.dump(out, f, indent=1)
-        return out
-    if argv[:1] == ["--offset-refit"]:  # (h), the refits with the offset fixed (minutes)
-        out = {"h_offset_refit": offset_refit()}
-        if argv[1:]:
-            with open(argv[1], "w") as f:
-                json.dump(out, f, indent=1)
-        return out
-    if argv[:1] == ["--offset"]:  # (h) alone, about a minute
-        out = {"h_offset": offset_judgement()}
-        print(json.dumps(out, indent=1))
-        if argv[1:]:
-            with open(argv[1], "w") as f:
-                json.dump(out, f, indent=1)
-        return out
-    if argv[:1] == ["--lugre"]:  # (g) alone; --lugre OUT.json [START ...]: those starts
-        out = {"g_lugre": multistart_lugre(starts=argv[2:] or None)}
-        if argv[1:]:
-            with open(argv[1], "w") as f:
-                json.dump(out, f, indent=1)
-        return out
-    if argv[:1] == ["--multistart"]:  # (f) alone: four bounded fits, about 10 min
-        out = {"f_multistart": multistart()}
-        print(json.dumps(out, indent=1))
-        if argv[1:]:
-            with open(argv[1], "w") as f:
-                json.dump(out, f, indent=1)
-        return out
+    if argv[:1] and argv[0] in OPTIONS:
+        key, section, echo = OPTIONS[argv[0]]
+        rest = argv[1:]
+        return _write({key: section(rest)}, rest[0] if rest else None, echo)
     k_fit = OLD_FIT["torque_factor"]
     out = {
         "a_torque_inertia": torque_inertia(),
@@ -699,11 +696,7 @@ def main(argv: list[str]) -> dict:
         "c_amplifier": amplifier(),
         "d_e_ringing": ringing(),
     }
-    print(json.dumps(out, indent=1))
-    if argv:
-        with open(argv[0], "w") as f:
-            json.dump(out, f, indent=1)
-    return out
+    return _write(out, argv[0] if argv else None, True)
 
 
 if __name__ == "__main__":
