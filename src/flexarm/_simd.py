@@ -17,10 +17,12 @@ broadcast first, so ``s * v`` is lane by lane the scalar product ``s * v[l]``).
 
 from __future__ import annotations
 
+import math
 import operator
 
+import numpy as np
 from llvmlite import ir
-from numba import types
+from numba import njit, types
 from numba.core import cgutils
 from numba.extending import intrinsic, models, overload, register_model
 
@@ -136,15 +138,21 @@ def vsqrt(typingctx, a):
 
 @intrinsic
 def vpositive_or(typingctx, s, a, b):
-    """Lane by lane: ``a`` where ``s > 0`` (ordered: NaN is not), else ``b``."""
-    if not (s == f64x8 and a == f64x8 and b == f64x8):
+    """Lane by lane: ``a`` where ``s > 0`` (ordered: NaN is not), else ``b``.  Also on three
+    float64 scalars (one lane): the same compare and select, without a branch."""
+    if s == f64x8 and a == f64x8 and b == f64x8:
+        zero = ir.Constant(_VT, [0.0] * LANES)
+        ty = f64x8
+    elif s == types.float64 and a == types.float64 and b == types.float64:
+        zero = ir.Constant(ir.DoubleType(), 0.0)
+        ty = types.float64
+    else:
         return None
 
     def codegen(context, builder, sig, args):
-        zero = ir.Constant(_VT, [0.0] * LANES)
         return builder.select(builder.fcmp_ordered(">", args[0], zero), args[1], args[2])
 
-    return f64x8(s, a, b), codegen
+    return ty(s, a, b), codegen
 
 
 def _is_vec(x):
@@ -182,4 +190,163 @@ for _op, _iop, _vop in (
 def _neg(a):
     if _is_vec(a):
         return lambda a: vneg(a)
+    return None
+
+
+# --- One kernel source for one lane and for eight ------------------------------------------
+#
+# A width-generic kernel is written once against *rows*: a row is either a 1-D float64
+# array (one lane: element i is ``a[i]``, a float64) or a lane row ``(B, s)``, the tuple of
+# a lane buffer and a slot offset (element i is the vector ``B[8(s + i): 8(s + i) + 8]``,
+# an :data:`f64x8`).  numba compiles the one source once per kind of row, so the scalar
+# kernel and its lane form are the same Python code (:func:`flexarm.model._kernels.fd_rows`,
+# the RK4 tableau of :mod:`flexarm.sim._loop`).  The accessors compile to the plain
+# indexing or to one vector load/store (IR-inlined: no call, no reference count).  Each
+# operation is, lane by lane, the scalar one, so a lane's result is bitwise the scalar
+# kernel's.
+
+
+def at(row, i):
+    """Element ``i`` of ``row`` (a float64, or an f64x8 for a lane row)."""
+    return row[i]
+
+
+def put(row, i, v):
+    """Set element ``i`` of ``row`` to ``v``."""
+    row[i] = v
+
+
+def at2(blocks, t, p, width):
+    """Element ``p`` of block ``t`` of a table of blocks of ``width`` elements each: a 2-D
+    array ``blocks[t, p]``, or a lane row whose slots hold the blocks one after the other."""
+    return blocks[t, p]
+
+
+def like(row, c):
+    """The constant ``c`` at the width of ``row`` (a float64, or every lane ``c``)."""
+    return float(c)
+
+
+def sqrt_(x):
+    """√x (correctly rounded, lane by lane)."""
+    return math.sqrt(x) if x >= 0.0 else float("nan")
+
+
+def positive_or(s, a, b):
+    """``a`` where ``s > 0`` (ordered: NaN is not), else ``b``, lane by lane."""
+    return a if s > 0.0 else b
+
+
+def cos_sin_put(F, Fp, j, SA, a, x):
+    """cos x and sin x into ``F[j], F[j + 1]`` and their derivatives −sin x, cos x into
+    ``Fp[j], Fp[j + 1]``; a lane row also keeps x in ``SA[a]`` (the scalar libm calls run
+    lane by lane, out of line, so that no vector variant of them can change a lane)."""
+    c, s = math.cos(x), math.sin(x)
+    F[j], F[j + 1], Fp[j], Fp[j + 1] = c, s, -s, c
+
+
+def _is_lane_row(row):
+    return (
+        isinstance(row, types.BaseTuple)
+        and len(row) == 2
+        and isinstance(row[0], types.Array)
+        and isinstance(row[1], types.Integer)
+    )
+
+
+def _is_row(row):
+    return isinstance(row, types.Array) and row.ndim == 1
+
+
+@overload(at, inline="always")
+def _at(row, i):
+    if _is_row(row):
+        return lambda row, i: row[i]
+    if _is_lane_row(row):
+        return lambda row, i: vload(row[0], LANES * (row[1] + i))
+    return None
+
+
+@overload(put, inline="always")
+def _put(row, i, v):
+    if _is_row(row):
+
+        def scalar(row, i, v):
+            row[i] = v
+
+        return scalar
+    if _is_lane_row(row):
+        return lambda row, i, v: vstore(row[0], LANES * (row[1] + i), v)
+    return None
+
+
+@overload(at2, inline="always")
+def _at2(blocks, t, p, width):
+    if isinstance(blocks, types.Array) and blocks.ndim == 2:
+        return lambda blocks, t, p, width: blocks[t, p]
+    if _is_lane_row(blocks):
+        return lambda blocks, t, p, width: vload(blocks[0], LANES * (blocks[1] + t * width + p))
+    return None
+
+
+@overload(like, inline="always")
+def _like(row, c):
+    if _is_row(row):
+        return lambda row, c: float(c)
+    if _is_lane_row(row):
+        return lambda row, c: vsplat(c)
+    return None
+
+
+@overload(sqrt_, inline="always")
+def _sqrt(x):
+    if isinstance(x, types.Float):
+        return lambda x: np.sqrt(x)
+    if _is_vec(x):
+        return lambda x: vsqrt(x)
+    return None
+
+
+@overload(positive_or, inline="always")
+def _positive_or(s, a, b):
+    if s == types.float64 or _is_vec(s):
+        return lambda s, a, b: vpositive_or(s, a, b)
+    return None
+
+
+@njit(cache=True, nogil=True, inline="never")
+def _cos_sin_lane(x):
+    """(cos x, sin x) of one lane: the scalar libm calls, kept out of line so that no
+    vector variant of them can replace them."""
+    return np.cos(x), np.sin(x)
+
+
+@overload(cos_sin_put, inline="always")
+def _cos_sin_put(F, Fp, j, SA, a, x):
+    if _is_row(F):
+
+        def scalar(F, Fp, j, SA, a, x):
+            c, s = np.cos(x), np.sin(x)
+            F[j] = c
+            F[j + 1] = s
+            Fp[j] = -s
+            Fp[j + 1] = c
+
+        return scalar
+    if _is_lane_row(F):
+
+        def lanes(F, Fp, j, SA, a, x):
+            B = F[0]
+            vstore(SA[0], LANES * (SA[1] + a), x)
+            osa = LANES * (SA[1] + a)
+            oc = LANES * (F[1] + j)
+            op = LANES * (Fp[1] + j)
+            for ln in range(LANES):
+                c, s = _cos_sin_lane(B[osa + ln])
+                B[oc + ln] = c
+                B[oc + LANES + ln] = s
+                B[op + ln] = -s
+                B[op + LANES + ln] = c
+
+        return lanes
     return None

@@ -318,32 +318,17 @@ def _gain_into(mode, C, ad, q, out, o):
         M = kn.mass_matrix(q, ad)
         N = M.shape[0]
         # kn.cholesky_solve's factor (made once: it is the same for every column)
-        L = np.zeros((N, N))
-        for j in range(N):
-            sj = M[j, j]
-            for k in range(j):
-                sj -= L[j, k] * L[j, k]
-            if not (sj > 0.0):
-                return False
-            L[j, j] = np.sqrt(sj)
-            for i in range(j + 1, N):
-                t = M[i, j]
-                for k in range(j):
-                    t -= L[i, k] * L[j, k]
-                L[i, j] = t / L[j, j]
+        L = kn.pack_lower(M)
+        if kn.chol_factor_packed(N, L) == 0.0:
+            return False
         Hc = np.empty((N, n))  # first n columns of H = M⁻¹
         y = np.empty(N)
         for c in range(n):
             for i in range(N):
-                t = 1.0 if i == c else 0.0
-                for k in range(i):
-                    t -= L[i, k] * y[k]
-                y[i] = t / L[i, i]
-            for i in range(N - 1, -1, -1):
-                t = y[i]
-                for k in range(i + 1, N):
-                    t -= L[k, i] * Hc[k, c]
-                Hc[i, c] = t / L[i, i]
+                y[i] = 1.0 if i == c else 0.0
+            kn.chol_solve_factored(N, L, y)
+            for i in range(N):
+                Hc[i, c] = y[i]
         for i in range(n):
             for j in range(n):
                 acc = Hc[i, j]

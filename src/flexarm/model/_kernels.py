@@ -30,6 +30,8 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from .._simd import at, at2, cos_sin_put, like, positive_or, put, sqrt_
+
 CS_STEP = 1e-30  # complex-step size: exact derivatives to round-off
 
 
@@ -552,33 +554,16 @@ def gravity_forces(q, d):
 
 @njit(cache=True, nogil=True)
 def cholesky_solve(M, b):
-    """Solve M x = b for symmetric positive definite M; returns (x, ok)."""
+    """Solve M x = b for symmetric positive definite M (its lower triangle is read);
+    returns (x, ok), x all NaN when M is not positive definite.  :func:`chol_solve_packed`
+    on a packed copy of M."""
     N = M.shape[0]
-    L = np.zeros((N, N))
-    for j in range(N):
-        s = M[j, j]
-        for k in range(j):
-            s -= L[j, k] * L[j, k]
-        if not (s > 0.0):
-            return np.full(N, np.nan), False
-        L[j, j] = np.sqrt(s)
-        for i in range(j + 1, N):
-            t = M[i, j]
-            for k in range(j):
-                t -= L[i, k] * L[j, k]
-            L[i, j] = t / L[j, j]
-    y = np.empty(N)
-    for i in range(N):
-        t = b[i]
-        for k in range(i):
-            t -= L[i, k] * y[k]
-        y[i] = t / L[i, i]
+    L = pack_lower(M)
     x = np.empty(N)
-    for i in range(N - 1, -1, -1):
-        t = y[i]
-        for k in range(i + 1, N):
-            t -= L[k, i] * x[k]
-        x[i] = t / L[i, i]
+    for i in range(N):
+        x[i] = b[i]
+    if chol_solve_packed(N, L, x) == 0.0:
+        return np.full(N, np.nan), False
     return x, True
 
 
@@ -608,7 +593,7 @@ def forward_dynamics_fast(q, qd, tau_joint, n, ang, coef, nz_ij, nz_v, nz_blk, K
         S[k] = -S[k] - D[k] * qd[k] - K[k] * q[k]
     for k in range(n):
         S[k] += tau_joint[k]
-    ok = _cholesky_solve_inplace(M, S)
+    ok = chol_solve_packed(N, pack_lower(M), S) != 0.0
     return S, ok
 
 
@@ -745,152 +730,185 @@ def _fd_core_2x1(q, qd, tau_joint, n, ang, lp_r, lp_c, K, D, M, A, P, G, F, Fp, 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _fd_body(N, na, q, qd, tau_joint, n, ang, lp_r, lp_c, K, D, M, A, P, G, F, Fp, W, R, qdd):
-    """The body of :func:`fd_core`, with N = q.shape[0] and na = ang.shape[0] given."""
+    """The body of :func:`fd_core`, with N = q.shape[0] and na = ang.shape[0] given:
+    :func:`fd_rows` on arrays."""
+    return fd_rows(N, n, na, q, qd, tau_joint, ang, lp_r, lp_c, K, D, M, A, P, G, F, Fp, W, R,
+                   R, qdd) != 0.0  # fmt: skip
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def fd_rows(N, n, na, q, qd, tau, ang, lp_r, lp_c, K, D, M, A, P, G, F, Fp, W, R, SA, qdd):
+    """The one forward-dynamics kernel of a fast arm (``ArmData.fast`` without gravity),
+    written once over a lane width: q̈ into ``qdd`` from q, q̇ and the joint torques τ.
+
+    Every vector argument is a row of :mod:`flexarm._simd`: a 1-D float64 array (one run:
+    :func:`fd_core` and the simulation loop) or a lane row ``(B, slot)`` (eight runs in
+    lockstep: :func:`flexarm.sim._lanes._fd_lanes`); ``lp_c`` is the 2-D table of packed
+    coefficient blocks or a lane row of them.  Scratch (see :func:`fd_split`): M, A, P
+    (packed lower triangles), G (N), F, Fp, W (1 + 2 na), R (na); ``SA`` (na) receives the
+    angle sums in the lane form (unused for arrays).  Returns 1.0 where M(q) is positive
+    definite, else 0.0 (and NaN in every q̈), per lane.
+
+    The algorithm: M(q) and S(q, q̇) from the coefficient blocks (:class:`ArmData` ``lp_r``,
+    ``lp_c``; M on its lower triangle only, S through the symmetry of the blocks:
+    ``Σ_r tot_r C_r q̇`` is one matrix-vector product after the block loop, ``q̇ᵀC_r q̇`` a
+    sum over the packed lower triangle), the right-hand side −S − Dq̇ − Kq + [τ; 0], then
+    :func:`chol_solve_packed`.
+    """
     nl = N * (N + 1) // 2
     nb = 1 + 2 * na
     nk = N - n + 1
-    ok = True
+    zero = like(M, 0.0)
+    one = like(M, 1.0)
     for i in range(nl):
-        M[i] = 0.0
-        A[i] = 0.0
+        put(M, i, zero)
+        put(A, i, zero)
     for i in range(N):
-        G[i] = 0.0
+        put(G, i, zero)
     for i in range(nb):
-        W[i] = 0.0
-    F[0] = 1.0
-    Fp[0] = 0.0
+        put(W, i, zero)
+    put(F, 0, one)
+    put(Fp, 0, zero)
     for a in range(na):
-        sa = 0.0
-        sr = 0.0
+        sa = zero
+        sr = zero
         for m in range(n):
-            sa += ang[a, m] * q[m]
-            sr += ang[a, m] * qd[m]
-        c, s = np.cos(sa), np.sin(sa)
-        F[1 + 2 * a] = c
-        F[2 + 2 * a] = s
-        Fp[1 + 2 * a] = -s
-        Fp[2 + 2 * a] = c
-        R[a] = sr
+            sa += ang[a, m] * at(q, m)
+            sr += ang[a, m] * at(qd, m)
+        cos_sin_put(F, Fp, 1 + 2 * a, SA, a, sa)
+        put(R, a, sr)
     p = 0
     for i in range(N):
+        qi = at(qd, i)
         for j in range(i):
-            x = qd[i] * qd[j]
-            P[p + j] = x + x
-        P[p + i] = qd[i] * qd[i]
+            x = qi * at(qd, j)
+            put(P, p + j, x + x)
+        put(P, p + i, qi * qi)
         p += i + 1
     for t in range(lp_r.shape[0]):
         r = lp_r[t]
         if r == 0:  # the constant block: M only
             for p in range(nl):
-                M[p] += lp_c[t, p]
+                put(M, p, at(M, p) + at2(lp_c, t, p, nl))
         else:
             b = r // nk
             k = r - b * nk
-            fb = F[b]
-            dk = 1.0
-            ddk = 0.0
+            fb = at(F, b)
+            dk = one
+            ddk = zero
             if k > 0:
-                dk = q[n + k - 1]
-                ddk = qd[n + k - 1]
-            srate = 0.0
+                dk = at(q, n + k - 1)
+                ddk = at(qd, n + k - 1)
+            srate = zero
             if b > 0:
-                srate = R[(b - 1) // 2]
+                srate = at(R, (b - 1) // 2)
             wm = fb * dk
-            tot = Fp[b] * srate * dk + fb * ddk
+            tot = at(Fp, b) * srate * dk + fb * ddk
             for p in range(nl):
-                M[p] += wm * lp_c[t, p]
+                put(M, p, at(M, p) + wm * at2(lp_c, t, p, nl))
             for p in range(nl):
-                A[p] += tot * lp_c[t, p]
-            w = 0.0  # q̇ᵀC_r q̇, summed in the packed order
+                put(A, p, at(A, p) + tot * at2(lp_c, t, p, nl))
+            w = zero  # q̇ᵀC_r q̇, summed in the packed order
             for p in range(nl):
-                w += lp_c[t, p] * P[p]
-            W[b] += dk * w
+                w += at2(lp_c, t, p, nl) * at(P, p)
+            put(W, b, at(W, b) + dk * w)
             if k > 0:
-                G[n + k - 1] += fb * w
+                put(G, n + k - 1, at(G, n + k - 1) + fb * w)
     for a in range(na):
-        g = Fp[1 + 2 * a] * W[1 + 2 * a] + Fp[2 + 2 * a] * W[2 + 2 * a]
+        g = at(Fp, 1 + 2 * a) * at(W, 1 + 2 * a) + at(Fp, 2 + 2 * a) * at(W, 2 + 2 * a)
         for m in range(n):
-            G[m] += ang[a, m] * g
+            put(G, m, at(G, m) + ang[a, m] * g)
     ri = 0
     for i in range(N):  # right-hand side -S - Dq̇ - Kq + [τ; 0], S = Ṁq̇ - ½∇
-        acc = 0.0
+        acc = zero
         for j in range(i + 1):
-            acc += A[ri + j] * qd[j]
+            acc += at(A, ri + j) * at(qd, j)
         rj = ri + i + 1
         for j in range(i + 1, N):
-            acc += A[rj + i] * qd[j]
+            acc += at(A, rj + i) * at(qd, j)
             rj += j + 1
-        s = acc - 0.5 * G[i]
-        qdd[i] = -s - D[i] * qd[i] - K[i] * q[i]
+        s = acc - 0.5 * at(G, i)
+        v = -s - at(D, i) * at(qd, i) - at(K, i) * at(q, i)
+        if i < n:
+            v += at(tau, i)
+        put(qdd, i, v)
         ri += i + 1
-    for i in range(n):
-        qdd[i] += tau_joint[i]
-    # Cholesky factor in place on the packed lower triangle, then the two solves
+    return chol_solve_packed(N, M, qdd)
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def chol_solve_packed(N, M, x):
+    """x ← M⁻¹x and M ← its Cholesky factor (:func:`chol_factor_packed`, then
+    :func:`chol_solve_factored`); returns 1.0 if M is positive definite, else 0.0 (and NaN
+    in every x[i]), per lane."""
+    okv = chol_factor_packed(N, M)
+    chol_solve_factored(N, M, x)
+    return okv
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def chol_factor_packed(N, M):
+    """The one Cholesky factorisation of flexarm, written once over a lane width (rows of
+    :mod:`flexarm._simd`): M, the lower triangle of an N x N symmetric matrix packed row
+    by row (row i starts at i(i+1)/2, :func:`pack_lower`), is overwritten by its factor L
+    (M = L Lᵀ).  Returns 1.0 if M is positive definite, else 0.0, per lane; from the first
+    non-positive pivot on the factor is NaN, and so is every solve with it."""
+    zero = like(M, 0.0)
+    okv = like(M, 1.0)
+    nan = like(M, np.nan)
     rj = 0
     for j in range(N):
-        s = M[rj + j]
+        s = at(M, rj + j)
         for k in range(j):
-            s -= M[rj + k] * M[rj + k]
-        if not (s > 0.0):  # not positive definite: NaN from here on
-            ok = False
-            s = np.nan
-        d = np.sqrt(s)
-        M[rj + j] = d
+            mk = at(M, rj + k)
+            s -= mk * mk
+        okv = positive_or(s, okv, zero)  # not positive definite: NaN from here on
+        d = sqrt_(positive_or(s, s, nan))
+        put(M, rj + j, d)
         ri = rj + j + 1
         for i in range(j + 1, N):
-            t = M[ri + j]
+            t = at(M, ri + j)
             for k in range(j):
-                t -= M[ri + k] * M[rj + k]
-            M[ri + j] = t / d
+                t -= at(M, ri + k) * at(M, rj + k)
+            put(M, ri + j, t / d)
             ri += i + 1
         rj += j + 1
+    return okv
+
+
+@njit(cache=True, nogil=True)
+def pack_lower(M):
+    """The lower triangle of the square matrix M, packed row by row (N(N+1)/2,)."""
+    N = M.shape[0]
+    L = np.empty(N * (N + 1) // 2)
+    p = 0
+    for i in range(N):
+        for j in range(i + 1):
+            L[p + j] = M[i, j]
+        p += i + 1
+    return L
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def chol_solve_factored(N, L, x):
+    """x ← (L Lᵀ)⁻¹ x for the packed factor L of :func:`chol_solve_packed` (the forward
+    and the back substitution), on rows of any lane width."""
     ri = 0
     for i in range(N):
-        t = qdd[i]
+        t = at(x, i)
         for k in range(i):
-            t -= M[ri + k] * qdd[k]
-        qdd[i] = t / M[ri + i]
+            t -= at(L, ri + k) * at(x, k)
+        put(x, i, t / at(L, ri + i))
         ri += i + 1
     for ii in range(N):
         i = N - 1 - ii
         ri = i * (i + 1) // 2
-        t = qdd[i]
+        t = at(x, i)
         rk = ri + i + 1
         for k in range(i + 1, N):
-            t -= M[rk + i] * qdd[k]
+            t -= at(L, rk + i) * at(x, k)
             rk += k + 1
-        qdd[i] = t / M[ri + i]
-    return ok  # after a non-positive pivot every qdd[i] is NaN (NaN propagates)
-
-
-@njit(cache=True, nogil=True)
-def _cholesky_solve_inplace(M, b):
-    """Overwrite M by its Cholesky factor (lower triangle) and b by M⁻¹b; False if not SPD."""
-    N = M.shape[0]
-    for j in range(N):
-        s = M[j, j]
-        for k in range(j):
-            s -= M[j, k] * M[j, k]
-        if not (s > 0.0):
-            return False
-        d = np.sqrt(s)
-        M[j, j] = d
-        for i in range(j + 1, N):
-            t = M[i, j]
-            for k in range(j):
-                t -= M[i, k] * M[j, k]
-            M[i, j] = t / d
-    for i in range(N):
-        t = b[i]
-        for k in range(i):
-            t -= M[i, k] * b[k]
-        b[i] = t / M[i, i]
-    for i in range(N - 1, -1, -1):
-        t = b[i]
-        for k in range(i + 1, N):
-            t -= M[k, i] * b[k]
-        b[i] = t / M[i, i]
-    return True
+        put(x, i, t / at(L, ri + i))
 
 
 @njit(cache=True, nogil=True)

@@ -31,6 +31,7 @@ import math
 import numpy as np
 from numba import njit
 
+from ..sim._rk4 import rk4_stage_into, rk4_update_into
 from ..sim.effects import friction_dynamics as _karnopp
 from ..sim.effects import lugre_dynamics
 
@@ -107,11 +108,20 @@ def _rhs(x, tau_drive, ad, fc, vs, tau_s, fs):
 
 @njit(cache=True, nogil=True)
 def rk4_step(x, tau_drive, h, ad, fc, vs, tau_s, fs):
+    """One RK4 step (:mod:`flexarm.sim._rk4`) of x = [q, q̇]; returns (x, ok)."""
+    m = x.shape[0]
+    xs = np.empty(m)
+    acc = np.empty(m)
     k1, ok1 = _rhs(x, tau_drive, ad, fc, vs, tau_s, fs)
-    k2, ok2 = _rhs(x + 0.5 * h * k1, tau_drive, ad, fc, vs, tau_s, fs)
-    k3, ok3 = _rhs(x + 0.5 * h * k2, tau_drive, ad, fc, vs, tau_s, fs)
-    k4, ok4 = _rhs(x + h * k3, tau_drive, ad, fc, vs, tau_s, fs)
-    return x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4), ok1 and ok2 and ok3 and ok4
+    rk4_stage_into(1, m, 0.0, h, x, k1, k1, k1, xs, acc)
+    k2, ok2 = _rhs(xs, tau_drive, ad, fc, vs, tau_s, fs)
+    rk4_stage_into(2, m, 0.0, h, x, k1, k2, k2, xs, acc)
+    k3, ok3 = _rhs(xs, tau_drive, ad, fc, vs, tau_s, fs)
+    rk4_stage_into(3, m, 0.0, h, x, k1, k2, k3, xs, acc)
+    k4, ok4 = _rhs(xs, tau_drive, ad, fc, vs, tau_s, fs)
+    xn = np.empty(m)
+    rk4_update_into(m, h, x, acc, k4, xn)
+    return xn, ok1 and ok2 and ok3 and ok4
 
 
 @njit(cache=True, nogil=True)
@@ -262,12 +272,20 @@ def _rhs_lugre(x, tau_drive, ad, fc, fs, vs, s0, s1):
 def rk4_step_lugre(x, tau_drive, h, ad, fc, fs, vs, s0, s1):
     """One RK4 step of x = [q, q̇, z]; returns (x, largest bristle decay rate over the four
     stages (1/s), ok)."""
+    m = x.shape[0]
+    xs = np.empty(m)
+    acc = np.empty(m)
     k1, a1, ok1 = _rhs_lugre(x, tau_drive, ad, fc, fs, vs, s0, s1)
-    k2, a2, ok2 = _rhs_lugre(x + 0.5 * h * k1, tau_drive, ad, fc, fs, vs, s0, s1)
-    k3, a3, ok3 = _rhs_lugre(x + 0.5 * h * k2, tau_drive, ad, fc, fs, vs, s0, s1)
-    k4, a4, ok4 = _rhs_lugre(x + h * k3, tau_drive, ad, fc, fs, vs, s0, s1)
+    rk4_stage_into(1, m, 0.0, h, x, k1, k1, k1, xs, acc)
+    k2, a2, ok2 = _rhs_lugre(xs, tau_drive, ad, fc, fs, vs, s0, s1)
+    rk4_stage_into(2, m, 0.0, h, x, k1, k2, k2, xs, acc)
+    k3, a3, ok3 = _rhs_lugre(xs, tau_drive, ad, fc, fs, vs, s0, s1)
+    rk4_stage_into(3, m, 0.0, h, x, k1, k2, k3, xs, acc)
+    k4, a4, ok4 = _rhs_lugre(xs, tau_drive, ad, fc, fs, vs, s0, s1)
     a = max(max(a1, a2), max(a3, a4))
-    return x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4), a, ok1 and ok2 and ok3 and ok4
+    xn = np.empty(m)
+    rk4_update_into(m, h, x, acc, k4, xn)
+    return xn, a, ok1 and ok2 and ok3 and ok4
 
 
 @njit(cache=True, nogil=True)

@@ -7,10 +7,10 @@ sparsity of the coefficient blocks), the law's type and sizes, Ts and the RK4 su
 their parameters (payload, stiffness, damping, lengths, gains, references, disturbances)
 may all differ.  Each sample runs the law of each lane in turn (the law's own compiled
 scalar code), then the four RK4 stages of all lanes at once: lane l of every vector is
-loop l, and every vector operation is, lane by lane, the scalar operation of
-:func:`flexarm.model._kernels._fd_body` and :func:`flexarm.sim._loop._interval_body`, in
-the same order (:mod:`flexarm._simd`).  So each loop's trajectory is bitwise what it gives
-alone; ``tests/sim/test_lanes.py`` checks it for every built-in law and every way a run
+loop l.  The forward dynamics (:func:`flexarm.model._kernels.fd_rows`) and the RK4 tableau
+(:mod:`flexarm.sim._rk4`) are the scalar loop's own source, compiled on lane rows
+(:mod:`flexarm._simd`): every vector operation is, lane by lane, the scalar operation in
+the same order.  So each loop's trajectory is bitwise what it gives alone; ``tests/sim/test_lanes.py`` checks it for every built-in law and every way a run
 ends.
 
 Why: the kernel is a chain of dependent operations (the Cholesky factor and solves of
@@ -35,10 +35,12 @@ from .. import status as st
 from .._nbutil import keep as _keep
 from .._nbutil import raw as _raw
 from .._nbutil import uncounted as _uncounted
-from .._simd import LANES, vload, vpositive_or, vsplat, vsqrt, vstore
+from .._simd import LANES, vload, vpositive_or, vsplat, vstore
 from ..control._registry import law_truth_into, law_update_into
 from ..control.reference import ref_eval_into
+from ..model import _kernels as kn
 from ._loop import _dist_value, _finite3, _stage_status, check_state
+from ._rk4 import rk4_stage_into, rk4_update_into
 from .effects import actuate_into, sense_into
 
 OK = st.OK
@@ -144,143 +146,15 @@ def slot_offsets(N: int, n: int, na: int) -> Slots:
     return _slots.py_func(N, n, na)
 
 
-@njit(cache=True, nogil=True, inline="never")
-def _cos_sin(x):
-    """(cos x, sin x): the scalar libm calls of the kernel, kept out of line so that no
-    vector variant of them can replace them."""
-    return np.cos(x), np.sin(x)
-
-
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _fd_lanes(N, n, na, B, lp_r, ang, xq, xd, kd):
-    """:func:`kn._fd_body` for every lane: q̈ into slots kd.. from q (slots xq..), q̇ (xd..)
-    and τ (TAU); the kernel's ok (1.0/0.0) into OKS.  The same operations in the same
-    order as the scalar body, lane by lane."""
+    """The forward-dynamics kernel (:func:`kn.fd_rows`, the one source) for every lane: q̈
+    into slots kd.. from q (slots xq..), q̇ (xd..) and τ (TAU); the kernel's ok (1.0/0.0)
+    into OKS."""
     o = _slots(N, n, na)
-    nl = N * (N + 1) // 2
-    nb = 1 + 2 * na
-    nk = N - n + 1
-    zero = vsplat(0.0)
-    one = vsplat(1.0)
-    okv = one
-    for i in range(nl):
-        _st(B, o.M + i, zero)
-        _st(B, o.A + i, zero)
-    for i in range(N):
-        _st(B, o.G + i, zero)
-    for i in range(nb):
-        _st(B, o.WB + i, zero)
-    _st(B, o.F, one)
-    _st(B, o.FP, zero)
-    for a in range(na):
-        sa = zero
-        sr = zero
-        for m in range(n):
-            sa += ang[a, m] * _ld(B, xq + m)
-            sr += ang[a, m] * _ld(B, xd + m)
-        _st(B, o.SA + a, sa)
-        _st(B, o.R + a, sr)
-        osa = LANES * (o.SA + a)
-        oc = LANES * (o.F + 1 + 2 * a)
-        op = LANES * (o.FP + 1 + 2 * a)
-        for ln in range(LANES):
-            c, s = _cos_sin(B[osa + ln])
-            B[oc + ln] = c
-            B[oc + LANES + ln] = s
-            B[op + ln] = -s
-            B[op + LANES + ln] = c
-    p = 0
-    for i in range(N):
-        qi = _ld(B, xd + i)
-        for j in range(i):
-            x = qi * _ld(B, xd + j)
-            _st(B, o.P + p + j, x + x)
-        _st(B, o.P + p + i, qi * qi)
-        p += i + 1
-    for t in range(lp_r.shape[0]):
-        r = lp_r[t]
-        c0 = o.LPC + t * nl
-        if r == 0:  # the constant block: o.M only
-            for p in range(nl):
-                _st(B, o.M + p, _ld(B, o.M + p) + _ld(B, c0 + p))
-        else:
-            b = r // nk
-            k = r - b * nk
-            fb = _ld(B, o.F + b)
-            dk = one
-            ddk = zero
-            if k > 0:
-                dk = _ld(B, xq + n + k - 1)
-                ddk = _ld(B, xd + n + k - 1)
-            srate = zero
-            if b > 0:
-                srate = _ld(B, o.R + (b - 1) // 2)
-            wm = fb * dk
-            tot = _ld(B, o.FP + b) * srate * dk + fb * ddk
-            for p in range(nl):
-                _st(B, o.M + p, _ld(B, o.M + p) + wm * _ld(B, c0 + p))
-            for p in range(nl):
-                _st(B, o.A + p, _ld(B, o.A + p) + tot * _ld(B, c0 + p))
-            w = zero
-            for p in range(nl):
-                w += _ld(B, c0 + p) * _ld(B, o.P + p)
-            _st(B, o.WB + b, _ld(B, o.WB + b) + dk * w)
-            if k > 0:
-                _st(B, o.G + n + k - 1, _ld(B, o.G + n + k - 1) + fb * w)
-    for a in range(na):
-        g = (_ld(B, o.FP + 1 + 2 * a) * _ld(B, o.WB + 1 + 2 * a)
-             + _ld(B, o.FP + 2 + 2 * a) * _ld(B, o.WB + 2 + 2 * a))  # fmt: skip
-        for m in range(n):
-            _st(B, o.G + m, _ld(B, o.G + m) + ang[a, m] * g)
-    ri = 0
-    for i in range(N):  # right-hand side -S - Dq̇ - Kq + [τ; 0]
-        acc = zero
-        for j in range(i + 1):
-            acc += _ld(B, o.A + ri + j) * _ld(B, xd + j)
-        rj = ri + i + 1
-        for j in range(i + 1, N):
-            acc += _ld(B, o.A + rj + i) * _ld(B, xd + j)
-            rj += j + 1
-        s = acc - 0.5 * _ld(B, o.G + i)
-        qdd = -s - _ld(B, o.DS + i) * _ld(B, xd + i) - _ld(B, o.KS + i) * _ld(B, xq + i)
-        if i < n:
-            qdd += _ld(B, o.TAU + i)
-        _st(B, kd + i, qdd)
-        ri += i + 1
-    nan = vsplat(np.nan)
-    rj = 0
-    for j in range(N):
-        s = _ld(B, o.M + rj + j)
-        for k in range(j):
-            mk = _ld(B, o.M + rj + k)
-            s -= mk * mk
-        okv = vpositive_or(s, okv, zero)  # not positive definite: NaN from here on
-        d = vsqrt(vpositive_or(s, s, nan))
-        _st(B, o.M + rj + j, d)
-        ri = rj + j + 1
-        for i in range(j + 1, N):
-            t = _ld(B, o.M + ri + j)
-            for k in range(j):
-                t -= _ld(B, o.M + ri + k) * _ld(B, o.M + rj + k)
-            _st(B, o.M + ri + j, t / d)
-            ri += i + 1
-        rj += j + 1
-    ri = 0
-    for i in range(N):
-        t = _ld(B, kd + i)
-        for k in range(i):
-            t -= _ld(B, o.M + ri + k) * _ld(B, kd + k)
-        _st(B, kd + i, t / _ld(B, o.M + ri + i))
-        ri += i + 1
-    for ii in range(N):
-        i = N - 1 - ii
-        ri = i * (i + 1) // 2
-        t = _ld(B, kd + i)
-        rk = ri + i + 1
-        for k in range(i + 1, N):
-            t -= _ld(B, o.M + rk + i) * _ld(B, kd + k)
-            rk += k + 1
-        _st(B, kd + i, t / _ld(B, o.M + ri + i))
+    okv = kn.fd_rows(N, n, na, (B, xq), (B, xd), (B, o.TAU), ang, lp_r, (B, o.LPC), (B, o.KS),
+                     (B, o.DS), (B, o.M), (B, o.A), (B, o.P), (B, o.G), (B, o.F), (B, o.FP),
+                     (B, o.WB), (B, o.R), (B, o.SA), (B, kd))  # fmt: skip
     _st(B, o.OKS, okv)
 
 
@@ -480,22 +354,11 @@ def _run_lanes_body(N, n, na, G, adt, cdt, rdt, edt, B_own, lp_r_own, ang_own, d
             for sg in range(1 if steps == 0 else 0, 4):
                 if sg == 0:
                     xin, tt, kout = o.XC, ts, o.K1
-                elif sg == 1:
-                    for i in range(m):
-                        _st(B, o.XS + i, _ld(B, o.XC + i) + 0.5 * h * _ld(B, o.K1 + i))
-                    xin, tt, kout = o.XS, ts + 0.5 * h, o.K2
-                elif sg == 2:
-                    for i in range(m):
-                        k2 = _ld(B, o.K2 + i)
-                        _st(B, o.XS + i, _ld(B, o.XC + i) + 0.5 * h * k2)
-                        _st(B, o.ACC + i, _ld(B, o.K1 + i) + 2.0 * k2)
-                    xin, tt, kout = o.XS, ts + 0.5 * h, o.K3
                 else:
-                    for i in range(m):
-                        k3 = _ld(B, o.K3 + i)
-                        _st(B, o.XS + i, _ld(B, o.XC + i) + h * k3)
-                        _st(B, o.ACC + i, _ld(B, o.ACC + i) + 2.0 * k3)
-                    xin, tt, kout = o.XS, ts + h, o.K4
+                    tt = rk4_stage_into(sg, m, ts, h, (B, o.XC), (B, o.K1), (B, o.K2), (B, o.K3),
+                                        (B, o.XS), (B, o.ACC))  # fmt: skip
+                    xin = o.XS
+                    kout = o.K2 if sg == 1 else (o.K3 if sg == 2 else o.K4)
                 _stage_lanes(N, n, na, B, lp_r, ang, dist8, anyamp, cont, tt, xin, kout)
                 for ln in range(LANES):
                     if alive[ln] != 0 and B[LANES * o.OKS + ln] == 0.0:
@@ -503,12 +366,7 @@ def _run_lanes_body(N, n, na, G, adt, cdt, rdt, edt, B_own, lp_r_own, ang_own, d
                         tf = (k * nsub + steps + 1) * (Ts / nsub)
                         _stop_lane(B, o, stv, tfv, alive, ln, why, -1, k, cur, tf)
                         running -= 1
-            for i in range(m):
-                _st(
-                    B,
-                    o.XN + i,
-                    _ld(B, o.XC + i) + (h / 6.0) * (_ld(B, o.ACC + i) + _ld(B, o.K4 + i)),
-                )
+            rk4_update_into(m, h, (B, o.XC), (B, o.ACC), (B, o.K4), (B, o.XN))
             for ln in range(LANES):
                 if alive[ln] == 0:
                     continue

@@ -30,6 +30,7 @@ from ..control._registry import (
 )
 from ..control.reference import ref_eval, ref_eval_into
 from ..model import _kernels as kn
+from ._rk4 import rk4_stage_into, rk4_update_into
 from .disturbance import dist_eval
 from .effects import actuate_into, friction_dynamics, sense_into
 
@@ -128,26 +129,18 @@ def _interval(
             stt = _stage_status(xc)
             xn[:] = xc
             break
-        for i in range(m):
-            xs[i] = xc[i] + 0.5 * h * k1[i]
-        ok = _rhs_into(ad, dd, fr, ws, tau, xs, ts + 0.5 * h, u_hold, kdel, kdeld, cont, k2)
-        if ok:
-            # the stage sum k1 + 2 k2 + 2 k3, accumulated in this order
-            for i in range(m):
-                xs[i] = xc[i] + 0.5 * h * k2[i]
-                acc[i] = k1[i] + 2.0 * k2[i]
-            ok = _rhs_into(ad, dd, fr, ws, tau, xs, ts + 0.5 * h, u_hold, kdel, kdeld, cont, k3)
-            if ok:
-                for i in range(m):
-                    xs[i] = xc[i] + h * k3[i]
-                    acc[i] += 2.0 * k3[i]
-                ok = _rhs_into(ad, dd, fr, ws, tau, xs, ts + h, u_hold, kdel, kdeld, cont, k4)
+        ok = True
+        for sg in range(1, 4):
+            tt = rk4_stage_into(sg, m, ts, h, xc, k1, k2, k3, xs, acc)
+            kout = k2 if sg == 1 else (k3 if sg == 2 else k4)
+            ok = _rhs_into(ad, dd, fr, ws, tau, xs, tt, u_hold, kdel, kdeld, cont, kout)
+            if not ok:
+                break
         if not ok:
             stt = _stage_status(xs)
             xn[:] = xc
             break
-        for i in range(m):
-            xn[i] = xc[i] + (h / 6.0) * (acc[i] + k4[i])
+        rk4_update_into(m, h, xc, acc, k4, xn)
         stt, comp = check_state(xn, max_state)
         if stt != OK:
             break
@@ -242,26 +235,10 @@ def _interval_body(N, na, armt, wst, dist, mask, tau, kdel, kdeld, cont, rowst, 
                 xin = xc
                 tt = ts
                 kout = k1
-            elif sg == 1:
-                for i in range(m):
-                    xs[i] = xc[i] + 0.5 * h * k1[i]
-                xin = xs
-                tt = ts + 0.5 * h
-                kout = k2
-            elif sg == 2:
-                for i in range(m):
-                    xs[i] = xc[i] + 0.5 * h * k2[i]
-                    acc[i] = k1[i] + 2.0 * k2[i]
-                xin = xs
-                tt = ts + 0.5 * h
-                kout = k3
             else:
-                for i in range(m):
-                    xs[i] = xc[i] + h * k3[i]
-                    acc[i] += 2.0 * k3[i]
+                tt = rk4_stage_into(sg, m, ts, h, xc, k1, k2, k3, xs, acc)
                 xin = xs
-                tt = ts + h
-                kout = k4
+                kout = k2 if sg == 1 else (k3 if sg == 2 else k4)
             _joint_torque(dist, mask, kdel, kdeld, cont, tt, u_hold, xin[:N], xin[N:], tau)
             ok = kn._fd_body(N, na, xin[:N], xin[N:], tau, n, ang, lp_r, lp_c, K, D, M, A, P,
                              G, F, Fp, W, R, kout[N:])  # fmt: skip
@@ -275,8 +252,7 @@ def _interval_body(N, na, armt, wst, dist, mask, tau, kdel, kdeld, cont, rowst, 
                 break
         if failed:
             break
-        for i in range(m):
-            xn[i] = xc[i] + (h / 6.0) * (acc[i] + k4[i])
+        rk4_update_into(m, h, xc, acc, k4, xn)
         stt, comp = check_state(xn, max_state)
         if stt != OK:
             break
