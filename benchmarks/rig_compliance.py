@@ -132,8 +132,8 @@ def run_compliant(
     ad, ktg, k_tau, i_max, kj, cj, jm, bm, fc, fs, vs, c_sg, c_tip, quantum, use_sg,
     Ac, Bc, Cc, Dc, Bu, umax, uff, ref, ratio, nsub, h_log, x0, z0, max_state,
 ):  # fmt: skip
-    """``_loop.run_rig`` for one stage with the two-inertia joint; x = [q, q̇, θ_m, θ̇_m].
-    Output columns as run_rig: [encoder (θ_m), strain reading, w(L)/L, current, θ_h]."""
+    """The rig's replay loop (:func:`flexarm.rig.replay.rig_loop`) for one stage with the two-inertia joint; x = [q, q̇, θ_m, θ̇_m].
+    Output columns as the replay's: [encoder (θ_m), strain reading, w(L)/L, current, θ_h]."""
     N = ad.N
     n_log = ref.shape[0]
     out = np.full((n_log, 5), np.nan)

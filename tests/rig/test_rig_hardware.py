@@ -104,17 +104,20 @@ def test_stiction_holds_above_coulomb_then_slips_at_coulomb():
 def test_fixed_step_integration_holds_and_breaks_away():
     """RK4 on the Karnopp model: at rest under τ < Fc nothing moves for 1 s; under τ > Fc
     θ = ½ (τ − Fc)/J t² (exact for RK4: constant acceleration)."""
+    from flexarm.sim import _loop as core
+    from flexarm.sim.disturbance import SinusoidalDisturbance
+
     ad, J = _rigid(b=0.0)
     fc = np.array([0.4])
     h = 0.001
-    x = np.zeros(2)
-    for _ in range(1000):
-        x, ok = lp.rk4_step(x, np.array([0.39]), h, ad, fc, 0.01, 4 * h, fc)
-    assert ok and x[0] == 0.0 and x[1] == 0.0
-    x = np.zeros(2)
-    for _ in range(1000):
-        x, ok = lp.rk4_step(x, np.array([1.0]), h, ad, fc, 0.01, 4 * h, fc)
-    assert x[0] == pytest.approx(0.5 * 0.6 / J * 1.0**2, rel=1e-9)
+    fr = (True, fc, fc, 0.01, 4 * h)  # the replay's friction, as the simulator's loop runs it
+    dd, z = SinusoidalDisturbance().data(1), np.zeros((1, 0))
+    x, st, *_ = core.advance_fr(ad, dd, fr, np.zeros(2), 0.0, h, 1000, np.array([0.39]), z, z,
+                                False, 1e6)  # fmt: skip
+    assert st == 0 and x[0] == 0.0 and x[1] == 0.0
+    x, st, *_ = core.advance_fr(ad, dd, fr, np.zeros(2), 0.0, h, 1000, np.array([1.0]), z, z,
+                                False, 1e6)  # fmt: skip
+    assert st == 0 and x[0] == pytest.approx(0.5 * 0.6 / J * 1.0**2, rel=1e-9)
 
 
 def test_two_joint_stick_set_is_solved_together():

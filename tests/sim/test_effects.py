@@ -317,6 +317,28 @@ def test_friction_runs_alone_in_a_batch_and_on_the_python_path(arm):
         ClosedLoop(arm, _pd(arm), dt=TS, effects=fx, integrator="solve_ivp")
 
 
+def test_friction_run_that_diverges_reports_alike_on_both_paths(arm):
+    """A loop with friction that leaves max_state: the compiled and the Python path stop at
+    the same sample, time and component (the Python path once lost its failure time here)."""
+    fx = PlantEffects(friction=Friction(coulomb=0.3, stiction=0.5))
+    runs = [
+        ClosedLoop(
+            arm,
+            _pd(arm, kp=20.0),
+            dt=TS,
+            effects=fx,
+            max_state=0.05,
+            x0=np.r_[0.0, 0.0, np.zeros(arm.N - 2), 1.0, np.zeros(arm.N - 1)],
+            compiled=c,
+        ).run(0.2)
+        for c in (True, False)
+    ]
+    for r in runs:
+        assert r.status == "diverged" and r.fail_component is not None
+    assert runs[0].t_fail == runs[1].t_fail and runs[0].fail_component == runs[1].fail_component
+    assert runs[0].time.size == runs[1].time.size
+
+
 @pytest.mark.parametrize(
     "make, match",
     [

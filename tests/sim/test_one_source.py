@@ -27,16 +27,25 @@ SRC = Path(flexarm.__file__).parent
 
 
 @njit(cache=False)
+def _matvec(A, x, out):
+    for i in range(A.shape[0]):
+        acc = 0.0
+        for j in range(A.shape[1]):
+            acc += A[i, j] * x[j]
+        out[i] = acc
+
+
+@njit(cache=False)
 def _rk4_scalar(A, x0, h, steps):
     """x' = A x by the tableau on arrays (one lane)."""
     m = x0.shape[0]
     xc, xs, acc, xn = x0.copy(), np.empty(m), np.empty(m), np.empty(m)
     k = np.empty((4, m))
     for _ in range(steps):
-        k[0] = A @ xc
+        _matvec(A, xc, k[0])
         for sg in range(1, 4):
             rk4_stage_into(sg, m, 0.0, h, xc, k[0], k[1], k[2], xs, acc)
-            k[sg] = A @ xs
+            _matvec(A, xs, k[sg])
         rk4_update_into(m, h, xc, acc, k[3], xn)
         xc[:] = xn
     return xc
@@ -48,14 +57,14 @@ def _rk4_lanes(A, X0, h, steps):
     (slots): xc 0..m, xs, acc, xn, k1..k4; X0 (LANES, m)."""
     m = X0.shape[1]
     B = np.zeros(LANES * 8 * m)
-    XC, XS, ACC, XN, K1, K2, K3, K4 = (r * m for r in range(8))
+    XC, XS, ACC, XN, K1, K2, K3, K4 = 0, m, 2 * m, 3 * m, 4 * m, 5 * m, 6 * m, 7 * m
     for ln in range(LANES):
         for i in range(m):
             B[LANES * (XC + i) + ln] = X0[ln, i]
     for _ in range(steps):
         for sg in range(4):
             src = XC if sg == 0 else XS
-            out = (K1, K2, K3, K4)[sg]
+            out = K1 + sg * m
             for ln in range(LANES):  # k = A x, lane by lane, in the scalar order
                 for i in range(m):
                     acc_ = 0.0
@@ -69,11 +78,11 @@ def _rk4_lanes(A, X0, h, steps):
         for i in range(m):
             for ln in range(LANES):
                 B[LANES * (XC + i) + ln] = B[LANES * (XN + i) + ln]
-    out = np.empty((LANES, m))
+    res = np.empty((LANES, m))
     for ln in range(LANES):
         for i in range(m):
-            out[ln, i] = B[LANES * (XC + i) + ln]
-    return out
+            res[ln, i] = B[LANES * (XC + i) + ln]
+    return res
 
 
 def test_rk4_is_fourth_order_on_a_linear_oscillator():
@@ -84,7 +93,7 @@ def test_rk4_is_fourth_order_on_a_linear_oscillator():
     A = np.array([[0.0, 1.0], [-25.0, -0.4]])
     x0 = np.array([1.0, 0.0])
     exact = expm(A) @ x0
-    errs = [np.linalg.norm(_rk4_scalar(A, x0, 1.0 / s, s) - exact) for s in (50, 100, 200, 400)]
+    errs = [np.linalg.norm(_rk4_scalar(A, x0, 1.0 / s, s) - exact) for s in (100, 200, 400, 800)]
     orders = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
     assert np.all(np.abs(orders - 4.0) < 0.1), orders
 

@@ -27,6 +27,7 @@ from .singular_perturbation import (
     pd_gains,
     singular_perturbation_control,
 )
+from .statespace import StateSpaceController
 
 __all__ = [
     "ADAPTATIONS",
@@ -46,6 +47,7 @@ __all__ = [
     "ShapedReference",
     "SingularPerturbationController",
     "SinusoidalReference",
+    "StateSpaceController",
     "TabulatedReference",
     "composite_learning",
     "error_learning",

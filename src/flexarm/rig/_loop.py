@@ -1,27 +1,24 @@
-"""The rig's compiled closed loop: plant + drive + hub friction + sensors + a discrete controller.
+"""The rig's remaining compiled loops: the LuGre hub friction and the rig's lumped model.
 
-Everything here is ``@njit(cache=True, nogil=True)`` so that runs can go in parallel threads.
+The default replay (Karnopp hub friction) runs on flexarm's simulator, not here: the
+controller is a :class:`flexarm.control.StateSpaceController`, the drive, encoders and
+friction are plant effects (:func:`flexarm.rig.replay.rig_loop`).  What is left here has no
+counterpart in the core yet:
 
-Plant: the model's ``forward_dynamics`` (any arm, full inertia) with joint torques
-τ = Ktg·k_τ·(clip(i, ±i_max) + i_off) + τ_f (``i_off``: the drive's current offset,
-:attr:`flexarm.rig.presets.RigParams.current_offset`, 0 by default).  Fixed-step RK4 with
-``nsub`` sub-steps per logged sample, the current command held (zero-order hold) over each
-controller period.
+* :func:`run_rig_lugre`: the closed loop with the LuGre bristle model
+  (:func:`flexarm.sim.effects.lugre_friction`), whose state z is appended to the plant state
+  and integrated by the same RK4 (:mod:`flexarm.sim._rk4`) with an adaptive number of
+  sub-steps (the core's friction effect is Karnopp only);
+* :func:`run_lumped`: the rig's own lumped linear model x⁺ = Φ x + Γ i under the controller
+  (not an assumed-modes arm).
 
-Hub friction (Karnopp, evaluated in every RK4 stage): the viscous part is the model's D1
-(``joint_damping``); here the Coulomb part.  Outside the stick band |ω| >= v_s the friction
-is -F_c sign(ω).  Inside it, the friction torque is the one that makes the hub decelerate
-as θ̈ = -ω/τ_s (τ_s = 4 sub-steps: the band is a stiff but stable velocity sink, so a joint
-that sticks stays at rest instead of creeping); that torque is found from the linearity of
-q̈ in τ (one extra ``forward_dynamics`` per sticking joint) and, where it would exceed
-the stiction level F_s >= F_c, replaced by ±F_c (the joint breaks away and slips).  With
-several joints in the band the sticking set is solved together, joints that saturate being moved to slipping one at a time.
-With ``RigParams.friction_model == "lugre"`` :func:`run_rig_lugre` runs instead: the LuGre
-bristle model (:func:`flexarm.sim.effects.lugre_friction`), its state z appended to the plant
-state and integrated by the same RK4 with an adaptive number of sub-steps.
-
-Controller (any discrete linear one, fed y = [θ_h meas (n), θ_t meas (n), reference (n)]):
-u = clip(Cc z + Dc y + u_ff[k], ±u_max); z ← Ac z + Bc y + Bu u.
+Plant of :func:`run_rig_lugre`: the model's ``forward_dynamics`` (any arm, full inertia) with
+joint torques τ = Ktg·k_τ·(clip(i, ±i_max) + i_off) + τ_f (``i_off``: the drive's current
+offset, :attr:`flexarm.rig.presets.RigParams.current_offset`, 0 by default), the current
+command held (zero-order hold) over each controller period.  Controller (any discrete
+linear one, fed y = [θ_h meas (n), θ_t meas (n), reference (n)]):
+u = clip(Cc z + Dc y + u_ff[k], ±u_max); z ← Ac z + Bc y + Bu u: the arithmetic of
+:class:`flexarm.control.StateSpaceController`.
 """
 
 from __future__ import annotations
@@ -95,36 +92,6 @@ def friction_dynamics(q, qd, tau_drive, ad, fc, vs, tau_s, fs):
 
 
 @njit(cache=True, nogil=True)
-def _rhs(x, tau_drive, ad, fc, vs, tau_s, fs):
-    N = ad.N
-    q = x[:N]
-    qd = x[N:]
-    qdd, _, ok = friction_dynamics(q, qd, tau_drive, ad, fc, vs, tau_s, fs)
-    out = np.empty(2 * N)
-    out[:N] = qd
-    out[N:] = qdd
-    return out, ok
-
-
-@njit(cache=True, nogil=True)
-def rk4_step(x, tau_drive, h, ad, fc, vs, tau_s, fs):
-    """One RK4 step (:mod:`flexarm.sim._rk4`) of x = [q, q̇]; returns (x, ok)."""
-    m = x.shape[0]
-    xs = np.empty(m)
-    acc = np.empty(m)
-    k1, ok1 = _rhs(x, tau_drive, ad, fc, vs, tau_s, fs)
-    rk4_stage_into(1, m, 0.0, h, x, k1, k1, k1, xs, acc)
-    k2, ok2 = _rhs(xs, tau_drive, ad, fc, vs, tau_s, fs)
-    rk4_stage_into(2, m, 0.0, h, x, k1, k2, k2, xs, acc)
-    k3, ok3 = _rhs(xs, tau_drive, ad, fc, vs, tau_s, fs)
-    rk4_stage_into(3, m, 0.0, h, x, k1, k2, k3, xs, acc)
-    k4, ok4 = _rhs(xs, tau_drive, ad, fc, vs, tau_s, fs)
-    xn = np.empty(m)
-    rk4_update_into(m, h, x, acc, k4, xn)
-    return xn, ok1 and ok2 and ok3 and ok4
-
-
-@njit(cache=True, nogil=True)
 def _measure(x, n, N, c_sg, c_tip, quantum, use_sg, y):
     for j in range(n):
         y[j] = quantise(x[j], quantum[j])
@@ -157,59 +124,6 @@ def _control(z, y, Ac, Bc, Cc, Dc, Bu, umax, uff_k):
             s += Bu[i, k] * u[k]
         zn[i] = s
     return u, zn
-
-
-@njit(cache=True, nogil=True)
-def run_rig(
-    ad, ktg, k_tau, i_max, i_off, fc, fs, vs, c_sg, c_tip, quantum, use_sg,
-    Ac, Bc, Cc, Dc, Bu, umax, uff, ref, ratio, nsub, h_log, x0, z0, max_state,
-):  # fmt: skip
-    """Closed loop over ``ref.shape[0]`` logged samples.
-
-    ``i_off`` (n,): the drive's current offset (A), added to the clipped command
-    (:func:`drive_torque_offset`).  Returns (out (n_log, 5n) = [hub encoder, strain reading,
-    w(L)/L, current cmd, true hub], status, index of the failing sample or -1).
-    """
-    n, N = ad.n, ad.N
-    n_log = ref.shape[0]
-    out = np.full((n_log, 5 * n), np.nan)
-    x = x0.copy()
-    z = z0.copy()
-    y = np.empty(3 * n)
-    ym = np.empty(3 * n)
-    h = h_log / nsub
-    tau_s = 4.0 * h
-    u = np.zeros(n)
-    tau_d = np.zeros(n)
-    for j in range(n_log):
-        if j % ratio == 0:
-            _measure(x, n, N, c_sg, c_tip, quantum, use_sg, y)
-            for i in range(n):
-                y[2 * n + i] = ref[j, i]
-            u, z = _control(z, y, Ac, Bc, Cc, Dc, Bu, umax, uff[j // ratio])
-            tau_d = drive_torque_offset(u, ktg, k_tau, i_max, i_off)
-        _measure(x, n, N, c_sg, c_tip, quantum, True, ym)
-        for i in range(n):
-            out[j, i] = ym[i]
-            out[j, n + i] = ym[n + i]
-            s = 0.0
-            for k in range(N):
-                s += c_tip[i, k] * x[k]
-            out[j, 2 * n + i] = s
-            out[j, 3 * n + i] = u[i]
-            out[j, 4 * n + i] = x[i]
-        if j == n_log - 1:
-            break
-        for _ in range(nsub):
-            x, ok = rk4_step(x, tau_d, h, ad, fc, vs, tau_s, fs)
-            if not ok:
-                return out, MASS_NOT_PD, j
-            for k in range(2 * N):
-                if not np.isfinite(x[k]):
-                    return out, STATE_NONFINITE, j
-                if abs(x[k]) > max_state:
-                    return out, STATE_LARGE, j
-    return out, OK, -1
 
 
 @njit(cache=True, nogil=True)

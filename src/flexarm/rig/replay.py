@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 from dataclasses import dataclass
@@ -89,6 +90,80 @@ def _uff(run: Run, c: ctl.Controller, ratio: int) -> np.ndarray:
     return np.zeros((n_ctrl, run.n_stages))
 
 
+def _quantise(x: np.ndarray, quantum: np.ndarray) -> np.ndarray:
+    """The rig's encoder reading of the angles ``x`` (rows: samples): the nearest multiple
+    of each joint's ``quantum`` (ties up, as :func:`flexarm.rig._loop.quantise`)."""
+    out = x.copy()
+    for j, qj in enumerate(quantum):
+        if qj > 0.0:
+            out[:, j] = qj * np.floor(x[:, j] / qj + 0.5)
+    return out
+
+
+def _readings(C: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """C q per sample, the sum over the coordinates in their order (as the compiled loop)."""
+    out = np.zeros((q.shape[0], C.shape[0]))
+    for c in range(C.shape[1]):
+        out = out + C[:, c] * q[:, c : c + 1]
+    return out
+
+
+def rig_loop(run: Run, pl: Plant, c: ctl.Controller, ratio: int, n_log: int, x0, uff, i_off):
+    """The rig's closed loop on flexarm's simulator: its controller as a
+    :class:`flexarm.control.StateSpaceController` (output: the commanded current, torque
+    Ktg·k_τ per ampere), its drive's current limit as the actuator's torque limit
+    (Ktg·k_τ·i_max), its encoders as the sensor's quantisation, its hub friction as the
+    Karnopp friction effect, the drive's current offset as a constant torque
+    (Ktg·k_τ·i_off).  Returns the :class:`flexarm.ClosedLoop` (not yet run)."""
+    from ..control.reference import TabulatedReference
+    from ..control.statespace import StateSpaceController
+    from ..sim import ClosedLoop
+    from ..sim.effects import Actuator, Friction, PlantEffects, Sensor, TorqueDisturbance
+
+    dt = run.sample_period
+    arm = pl.arm
+    if pl.ad is not arm.data:  # the housing inertia (build_plant): the plant's own M
+        arm = copy.copy(arm)
+        arm.data = pl.ad
+    gain = pl.ktg * pl.k_tau
+    ctrl = StateSpaceController(
+        arm, sample_period=dt, Ac=c.Ac, Bc=c.Bc, Cc=c.Cc, Dc=c.Dc, Bu=c.Bu,
+        readings=pl.c_sg if pl.use_sg else pl.c_tip, gain=gain, output_limit=c.umax,
+        feedforward=uff, hold=ratio, z0=c.z0, name=c.name,
+    )  # fmt: skip
+    dist = None
+    if np.any(i_off != 0.0):
+        dist = TorqueDisturbance(constant=tuple(float(x) for x in gain * i_off))
+    effects = PlantEffects(
+        actuator=Actuator(torque_limit=tuple(float(x) for x in gain * pl.i_max)),
+        sensor=Sensor(quantization=tuple(float(x) for x in pl.quantum)),
+        friction=Friction(
+            coulomb=tuple(float(x) for x in pl.fc),
+            stiction=tuple(float(x) for x in pl.fs),
+            stick_velocity=float(pl.vs),
+        ),
+        disturbance=dist,
+    )
+    ref = TabulatedReference(np.ascontiguousarray(run.reference[:n_log]), sample_period=dt)
+    return ClosedLoop(arm, ctrl, ref, effects=effects, dt=dt / SUBSTEPS, x0=x0,
+                      max_state=MAX_STATE)  # fmt: skip
+
+
+def _from_result(res, pl: Plant, n_log: int) -> np.ndarray:
+    """The columns of :func:`flexarm.rig._loop.run_rig` (hub encoder, strain reading,
+    w(L)/L, current command, true hub) from a simulator result, NaN past its end."""
+    n = pl.arm.n
+    out = np.full((n_log, 5 * n), np.nan)
+    q = res.q
+    m = q.shape[0]
+    out[:m, :n] = _quantise(q[:, :n], pl.quantum)
+    out[:m, n : 2 * n] = _readings(pl.c_sg, q)
+    out[:m, 2 * n : 3 * n] = _readings(pl.c_tip, q)
+    out[:m, 3 * n : 4 * n] = res.diagnostics["output"]
+    out[:m, 4 * n :] = q[:, :n]
+    return out
+
+
 def simulate_run(
     run: Run,
     params: RigParams,
@@ -128,12 +203,12 @@ def simulate_run(
             c.umax, uff, ref, ratio, lugre_substeps(pl, dt), MAX_ADAPTIVE_SUBSTEPS, dt, x0, c.z0,
             MAX_STATE,
         )  # fmt: skip
+        message = _loop.STATUS_MESSAGES[int(status)]
+        ok = int(status) == _loop.OK
     else:
-        out, status, _ = _loop.run_rig(
-            pl.ad, pl.ktg, pl.k_tau, pl.i_max, i_off, pl.fc, pl.fs, pl.vs, pl.c_sg, pl.c_tip, pl.quantum,
-            pl.use_sg, c.Ac, c.Bc, c.Cc, c.Dc, c.Bu, c.umax, uff,
-            ref, ratio, SUBSTEPS, dt, x0, c.z0, MAX_STATE,
-        )  # fmt: skip
+        res = rig_loop(run, pl, c, ratio, n_log, x0, uff, i_off).run((n_log - 1) * dt)
+        out = _from_result(res, pl, n_log)
+        ok, message = res.status == "ok", res.message
     s = n
     sg, tip = out[:, s : 2 * s], out[:, 2 * s : 3 * s]
     return Prediction(
@@ -143,8 +218,8 @@ def simulate_run(
         strain_reading=sg,
         tip_deflection=tip,
         current=out[:, 3 * s : 4 * s],
-        status=Status.OK if int(status) == _loop.OK else Status.DIVERGED,
-        message=_loop.STATUS_MESSAGES[int(status)],
+        status=Status.OK if ok else Status.DIVERGED,
+        message=message,
         label=f"model ({params.name or 'params'}, {mode} loop)",
     )
 

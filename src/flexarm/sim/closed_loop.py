@@ -1094,6 +1094,7 @@ class ClosedLoop:
                     arm.data, self._dd, fr, x, t, h, nsub, u_hold, kdel, kdeld, cont,
                     self.max_state,
                 )  # fmt: skip
+                tf = (k * nsub + steps + 1) * (Ts / nsub)  # from integers, like t_k
             elif self.integrator == "rk4":
                 xn, stt, c, steps, x_ok = _loop.advance(
                     arm.data, self._dd, x, t, h, nsub, u_hold, kdel, kdeld, cont, self.max_state
