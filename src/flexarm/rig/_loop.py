@@ -1,16 +1,13 @@
-"""The rig's remaining compiled loops: the LuGre hub friction and the rig's lumped model.
+"""The rig's remaining compiled loop: the replay with the LuGre hub friction.
 
 The default replay (Karnopp hub friction) runs on flexarm's simulator, not here: the
 controller is a :class:`flexarm.control.StateSpaceController`, the drive, encoders and
 friction are plant effects (:func:`flexarm.rig.replay.rig_loop`).  What is left here has no
-counterpart in the core yet:
-
-* :func:`run_rig_lugre`: the closed loop with the LuGre bristle model
-  (:func:`flexarm.sim.effects.lugre_friction`), whose state z is appended to the plant state
-  and integrated by the same RK4 (:mod:`flexarm.sim._rk4`) with an adaptive number of
-  sub-steps (the core's friction effect is Karnopp only);
-* :func:`run_lumped`: the rig's own lumped linear model x⁺ = Φ x + Γ i under the controller
-  (not an assumed-modes arm).
+counterpart in the core yet: :func:`run_rig_lugre`, the closed loop with the LuGre bristle
+model (:func:`flexarm.sim.effects.lugre_friction`), whose state z is appended to the plant
+state and integrated by the same RK4 (:mod:`flexarm.sim._rk4`) with an adaptive number of
+sub-steps (the core's friction effect is Karnopp only).  The rig's lumped model runs in
+Python (:func:`flexarm.rig.replay.simulate_lumped`).
 
 Plant of :func:`run_rig_lugre`: the model's ``forward_dynamics`` (any arm, full inertia) with
 joint torques τ = Ktg·k_τ·(clip(i, ±i_max) + i_off) + τ_f (``i_off``: the drive's current
@@ -124,48 +121,6 @@ def _control(z, y, Ac, Bc, Cc, Dc, Bu, umax, uff_k):
             s += Bu[i, k] * u[k]
         zn[i] = s
     return u, zn
-
-
-@njit(cache=True, nogil=True)
-def run_lumped(Phi, Gam, Ac, Bc, Cc, Dc, Bu, umax, uff, ref, ratio, x0, z0, i_max, ktg_scale):
-    """The rig's own lumped linear model x+ = Φ x + Γ i (per logged sample) in the same loop.
-
-    x = [θ_h, θ_t, θ̇_h, θ̇_t] per stage (stacked stage by stage); outputs as ``run_rig``
-    (no quantisation; the deflection is the model's θ_t in both deflection columns).
-    """
-    n = Gam.shape[1]
-    n_log = ref.shape[0]
-    out = np.full((n_log, 5 * n), np.nan)
-    x = x0.copy()
-    z = z0.copy()
-    y = np.empty(3 * n)
-    u = np.zeros(n)
-    ic = np.zeros(n)
-    for j in range(n_log):
-        if j % ratio == 0:
-            for i in range(n):
-                y[i] = x[4 * i]
-                y[n + i] = x[4 * i + 1]
-                y[2 * n + i] = ref[j, i]
-            u, z = _control(z, y, Ac, Bc, Cc, Dc, Bu, umax, uff[j // ratio])
-            for i in range(n):
-                ic[i] = ktg_scale[i] * min(max(u[i], -i_max[i]), i_max[i])
-        for i in range(n):
-            out[j, i] = x[4 * i]
-            out[j, n + i] = x[4 * i + 1]
-            out[j, 2 * n + i] = x[4 * i + 1]
-            out[j, 3 * n + i] = u[i]
-            out[j, 4 * n + i] = x[4 * i]
-        xn = np.zeros(x.shape[0])
-        for a in range(x.shape[0]):
-            acc = 0.0
-            for b in range(x.shape[0]):
-                acc += Phi[a, b] * x[b]
-            for b in range(n):
-                acc += Gam[a, b] * ic[b]
-            xn[a] = acc
-        x = xn
-    return out, OK, -1
 
 
 # ------------------------------------------------------------------ LuGre hub friction

@@ -224,6 +224,67 @@ def simulate_run(
     )
 
 
+def _run_lumped(Phi, Gam, Ac, Bc, Cc, Dc, Bu, umax, uff, ref, ratio, x0, z0, i_max, scale):
+    """The rig's lumped linear model x⁺ = Φ x + Γ i (per logged sample) under the controller,
+    on Python floats (a few thousand samples of a 4- or 8-state model: no compiled code
+    needed).  x = [θ_h, θ_t, θ̇_h, θ̇_t] per stage; the controller is
+    :class:`flexarm.control.StateSpaceController`'s arithmetic, in its order.  Returns
+    (n_log, 5n) columns as the replay's (no quantisation; the deflection is the model's θ_t
+    in both deflection columns)."""
+    n = Gam.shape[1]
+    m = x0.shape[0]
+    nz = z0.shape[0]
+    ny = 3 * n
+    Phi, Gam, Ac, Bc, Cc, Dc, Bu = (a.tolist() for a in (Phi, Gam, Ac, Bc, Cc, Dc, Bu))
+    umax, uff, ref, i_max, scale = (a.tolist() for a in (umax, uff, ref, i_max, scale))
+    n_log = len(ref)
+    out = np.full((n_log, 5 * n), np.nan)
+    x, z = x0.tolist(), z0.tolist()
+    u = [0.0] * n
+    ic = [0.0] * n
+    for j in range(n_log):
+        if j % ratio == 0:
+            y = [x[4 * i] for i in range(n)] + [x[4 * i + 1] for i in range(n)] + ref[j][:n]
+            ff = uff[j // ratio]
+            u = []
+            for i in range(n):
+                acc = ff[i]
+                for k in range(nz):
+                    acc += Cc[i][k] * z[k]
+                for k in range(ny):
+                    acc += Dc[i][k] * y[k]
+                u.append(min(max(acc, -umax[i]), umax[i]))
+            zn = []
+            for i in range(nz):
+                acc = 0.0
+                for k in range(nz):
+                    acc += Ac[i][k] * z[k]
+                for k in range(ny):
+                    acc += Bc[i][k] * y[k]
+                for k in range(n):
+                    acc += Bu[i][k] * u[k]
+                zn.append(acc)
+            z = zn
+            ic = [scale[i] * min(max(u[i], -i_max[i]), i_max[i]) for i in range(n)]
+        row = out[j]
+        for i in range(n):
+            row[i] = x[4 * i]
+            row[n + i] = x[4 * i + 1]
+            row[2 * n + i] = x[4 * i + 1]
+            row[3 * n + i] = u[i]
+            row[4 * n + i] = x[4 * i]
+        xn = []
+        for a in range(m):
+            acc = 0.0
+            for b in range(m):
+                acc += Phi[a][b] * x[b]
+            for b in range(n):
+                acc += Gam[a][b] * ic[b]
+            xn.append(acc)
+        x = xn
+    return out
+
+
 def simulate_lumped(run: Run, mode: str = "closed") -> Prediction:
     """The rig's own lumped linear model (``A1``, ``B1``...) under the same controller."""
     import scipy.linalg
@@ -242,7 +303,7 @@ def simulate_lumped(run: Run, mode: str = "closed") -> Prediction:
         x0[4 * j + 1] = run.deflection[0, j]
     from .presets import CURRENT_LIMIT
 
-    out, _, _ = _loop.run_lumped(
+    out = _run_lumped(
         Phi, Gam, c.Ac, c.Bc, c.Cc, c.Dc, c.Bu, c.umax, _uff(run, c, ratio),
         np.ascontiguousarray(run.reference), ratio, x0, c.z0, np.full(n, CURRENT_LIMIT), np.ones(n),
     )  # fmt: skip

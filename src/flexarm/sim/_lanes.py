@@ -354,11 +354,19 @@ def _run_lanes_body(N, n, na, G, adt, cdt, rdt, edt, B_own, lp_r_own, ang_own, d
             for sg in range(1 if steps == 0 else 0, 4):
                 if sg == 0:
                     xin, tt, kout = o.XC, ts, o.K1
-                else:
-                    tt = rk4_stage_into(sg, m, ts, h, (B, o.XC), (B, o.K1), (B, o.K2), (B, o.K3),
-                                        (B, o.XS), (B, o.ACC))  # fmt: skip
+                else:  # a constant stage number in each branch, as in _interval_body
+                    xc, xs, acc = (B, o.XC), (B, o.XS), (B, o.ACC)
+                    k1, k2, k3 = (B, o.K1), (B, o.K2), (B, o.K3)
+                    if sg == 1:
+                        tt = rk4_stage_into(1, m, ts, h, xc, k1, k2, k3, xs, acc)
+                        kout = o.K2
+                    elif sg == 2:
+                        tt = rk4_stage_into(2, m, ts, h, xc, k1, k2, k3, xs, acc)
+                        kout = o.K3
+                    else:
+                        tt = rk4_stage_into(3, m, ts, h, xc, k1, k2, k3, xs, acc)
+                        kout = o.K4
                     xin = o.XS
-                    kout = o.K2 if sg == 1 else (o.K3 if sg == 2 else o.K4)
                 _stage_lanes(N, n, na, B, lp_r, ang, dist8, anyamp, cont, tt, xin, kout)
                 for ln in range(LANES):
                     if alive[ln] != 0 and B[LANES * o.OKS + ln] == 0.0:
