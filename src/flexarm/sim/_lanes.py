@@ -184,6 +184,31 @@ def _stage_lanes(N, n, na, B, lp_r, ang, dist8, anyamp, cont, tt, xin, kout):
         _st(B, kout + i, _ld(B, xin + N + i))
 
 
+@njit(cache=True, nogil=True, error_model="numpy")
+def _stage_lanes_2x2(B, lp_r, ang, dist8, anyamp, cont, tt, xin, kout):
+    """:func:`_stage_lanes` for N = 6, n = 2 (the paper arm), as a function of its own."""
+    _stage_lanes(6, 2, 1, B, lp_r, ang, dist8, anyamp, cont, tt, xin, kout)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _stage_lanes_sized(N, n, na, B, lp_r, ang, dist8, anyamp, cont, tt, xin, kout):
+    """:func:`_stage_lanes` for any fast arm (sizes read at run time)."""
+    _stage_lanes(N, n, na, B, lp_r, ang, dist8, anyamp, cont, tt, xin, kout)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _stage_call(N, n, na, B, lp_r, ang, dist8, anyamp, cont, tt, xin, kout):
+    """One RK4 stage of every lane, by a call: the plant's vector code is compiled once per
+    arm shape and shared by every law's lockstep kernel, instead of inlined into each (it
+    is most of a kernel's compile time: 217 s of CPU for the first composite kernel on the
+    shared 2-core machine before this split).  A call costs a few ns against the stage's
+    microsecond."""
+    if N == 6 and n == 2 and na == 1:
+        _stage_lanes_2x2(B, lp_r, ang, dist8, anyamp, cont, tt, xin, kout)
+    else:
+        _stage_lanes_sized(N, n, na, B, lp_r, ang, dist8, anyamp, cont, tt, xin, kout)
+
+
 @njit(cache=True, nogil=True, inline="always")
 def _lane(B, row, m, ln):
     """Lane ln of the row of m slots at ``row``, as a strided view of ``B``."""
@@ -328,7 +353,7 @@ def _run_lanes_body(N, n, na, G, adt, cdt, rdt, edt, B_own, lp_r_own, ang_own, d
         if running == 0:
             break
         # first RK4 stage f(t_k, x_k) of every lane
-        _stage_lanes(N, n, na, B, lp_r, ang, dist8, anyamp, cont, t, o.XC, o.K1)
+        _stage_call(N, n, na, B, lp_r, ang, dist8, anyamp, cont, t, o.XC, o.K1)
         if nt > 0:
             for ln in range(G):
                 if alive[ln] == 0 or B[LANES * o.OKS + ln] == 0.0:
@@ -367,7 +392,7 @@ def _run_lanes_body(N, n, na, G, adt, cdt, rdt, edt, B_own, lp_r_own, ang_own, d
                         tt = rk4_stage_into(3, m, ts, h, xc, k1, k2, k3, xs, acc)
                         kout = o.K4
                     xin = o.XS
-                _stage_lanes(N, n, na, B, lp_r, ang, dist8, anyamp, cont, tt, xin, kout)
+                _stage_call(N, n, na, B, lp_r, ang, dist8, anyamp, cont, tt, xin, kout)
                 for ln in range(LANES):
                     if alive[ln] != 0 and B[LANES * o.OKS + ln] == 0.0:
                         why = _stage_status(_lane(B, xin, m, ln))
