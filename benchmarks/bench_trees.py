@@ -24,14 +24,12 @@ from __future__ import annotations
 
 import argparse
 import os
-import shutil
 import statistics
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+from _worktree import ROOT, checkout
 
 PROBE = r"""
 import dataclasses, sys, time
@@ -90,29 +88,17 @@ def main() -> None:
     ap.add_argument("--pairs", type=int, default=3)
     ap.add_argument("--runs", type=int, default=15, help="single runs per measurement")
     args = ap.parse_args()
-    wt = Path(tempfile.mkdtemp(prefix="flexarm-bench-")) / "tree"
-    subprocess.run(
-        ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(wt), args.baseline],
-        check=True,
-        capture_output=True,
-    )
     res: dict[str, list[tuple[float, float]]] = {"baseline": [], "tree": []}
-    try:
+    with checkout(args.baseline) as base:
         print("warming up (compiles each checkout's kernels once) ...", flush=True)
-        measure(wt / "src", 1)
+        measure(base, 1)
         measure(ROOT / "src", 1)
         print("pair  checkout   single run (ms CPU)  lockstep (runs/s CPU)")
         for k in range(args.pairs):
-            for label, src in (("baseline", wt / "src"), ("tree", ROOT / "src")):
+            for label, src in (("baseline", base), ("tree", ROOT / "src")):
                 single, lock = measure(src, args.runs)
                 res[label].append((single, lock))
                 print(f"{k + 1:>4}  {label:9s}  {single:19.2f}  {lock:21.1f}", flush=True)
-    finally:
-        subprocess.run(
-            ["git", "-C", str(ROOT), "worktree", "remove", "--force", str(wt)],
-            capture_output=True,
-        )
-        shutil.rmtree(wt.parent, ignore_errors=True)
     med = {k: [statistics.median(x[i] for x in v) for i in range(2)] for k, v in res.items()}
     print(
         f"medians: single {med['baseline'][0]:.2f} -> {med['tree'][0]:.2f} ms "

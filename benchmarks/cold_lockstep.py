@@ -15,6 +15,7 @@ machine; the wall time is printed beside it.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import shutil
 import subprocess
@@ -22,7 +23,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+from _worktree import ROOT, checkout
 
 PROBE = r"""
 import time
@@ -67,28 +68,16 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n", 1)[0])
     ap.add_argument("--baseline", help="a git revision to time too")
     args = ap.parse_args()
-    plan = [("tree", ROOT / "src")]
-    wt = None
-    try:
+    with contextlib.ExitStack() as stack:
+        plan = [("tree", ROOT / "src")]
         if args.baseline:
-            wt = Path(tempfile.mkdtemp(prefix="flexarm-baseline-")) / "tree"
-            subprocess.run(
-                ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(wt), args.baseline],
-                check=True,
-                capture_output=True,
+            plan.insert(
+                0, (f"baseline {args.baseline}", stack.enter_context(checkout(args.baseline)))
             )
-            plan.insert(0, (f"baseline {args.baseline}", wt / "src"))
         for label, src in plan:
             print(f"{label}:", flush=True)
             for step, (cpu, wall) in zip(STEPS, measure(src), strict=True):
                 print(f"  {step:24s} {cpu:7.1f} s CPU  {wall:7.1f} s wall", flush=True)
-    finally:
-        if wt is not None:
-            subprocess.run(
-                ["git", "-C", str(ROOT), "worktree", "remove", "--force", str(wt)],
-                capture_output=True,
-            )
-            shutil.rmtree(wt.parent, ignore_errors=True)
 
 
 if __name__ == "__main__":

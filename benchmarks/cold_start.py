@@ -20,6 +20,7 @@ tree / baseline.  Issue 16 item 7's target: ratio <= 0.45 (and under 60 s on 2 c
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import resource
@@ -31,7 +32,8 @@ import threading
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+from _worktree import ROOT, checkout
+
 TARGET_RATIO = 0.45
 
 
@@ -121,20 +123,13 @@ def main() -> None:
     ap.add_argument("--keep", help="copy each run's output folder under this folder")
     args = ap.parse_args()
     keep = Path(args.keep) if args.keep else None
-    wt = None
     runs: list[dict] = []
-    try:
-        if args.baseline:
-            wt = Path(tempfile.mkdtemp(prefix="flexarm-baseline-")) / "tree"
-            subprocess.run(
-                ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(wt), args.baseline],
-                check=True,
-                capture_output=True,
-            )
+    with contextlib.ExitStack() as stack:
+        base_src = stack.enter_context(checkout(args.baseline)) if args.baseline else None
         for _ in range(args.repeat):
             plan = [("tree", ROOT / "src", args.tree_args)]
-            if wt is not None:
-                base = ("baseline", wt / "src", [])
+            if base_src is not None:
+                base = ("baseline", base_src, [])
                 plan = [base, *plan] if args.order == "baseline-first" else [*plan, base]
             for label, src, extra in plan:
                 r = measure(src, label, extra, keep)
@@ -142,13 +137,6 @@ def main() -> None:
                     r["revision"] = args.baseline
                 show(r)
                 runs.append(r)
-    finally:
-        if wt is not None:
-            subprocess.run(
-                ["git", "-C", str(ROOT), "worktree", "remove", "--force", str(wt)],
-                capture_output=True,
-            )
-            shutil.rmtree(wt.parent, ignore_errors=True)
     tree = [r["wall_s"] for r in runs if r["label"] == "tree"]
     base = [r["wall_s"] for r in runs if r["label"] == "baseline"]
     if tree and base:
