@@ -127,3 +127,14 @@ def test_proportional_law_is_the_hand_written_controller(arm):
 def test_bad_input_is_named(arm, kw, err, match):
     with pytest.raises(err, match=match):
         _ss(arm, **kw)
+
+
+def test_replace_keeps_the_other_arguments(arm):
+    import dataclasses
+
+    c = _ss(arm, Dc=np.ones((2, 6)), gain=2.0, hold=2)
+    heavier = flexarm.FlexibleArm(dataclasses.replace(arm.params, payload_mass=0.5))
+    d = c.replace(arm=heavier, hold=3)
+    assert d.arm is heavier and d.hold == 3 and c.hold == 2
+    np.testing.assert_array_equal(d.data.Dc, c.data.Dc)
+    np.testing.assert_array_equal(d.data.gain, c.data.gain)

@@ -153,6 +153,11 @@ class StateSpaceController(CompiledController):
         name: str = "state_space",
     ) -> None:
         who = "StateSpaceController"
+        self._kw = dict(
+            sample_period=sample_period, Ac=Ac, Bc=Bc, Cc=Cc, Dc=Dc, Bu=Bu, readings=readings,
+            gain=gain, output_limit=output_limit, feedforward=feedforward, hold=hold, z0=z0,
+            name=name,
+        )  # fmt: skip
         if not isinstance(arm, FlexibleArm):
             raise TypeError(f"{who}: arm must be a FlexibleArm, got {type(arm).__name__}")
         n, N = arm.n, arm.N
@@ -193,6 +198,14 @@ class StateSpaceController(CompiledController):
             state_layout=(("z", nz), ("output", n), ("sample", 1)),
             diag_layout=(("output", n),),
         )
+
+    def replace(self, **changes) -> StateSpaceController:
+        """A copy with some constructor arguments changed (``arm`` included, e.g. for a
+        sweep over the plant's parameters)."""
+        kw = dict(self._kw)
+        kw.update(changes)
+        arm = kw.pop("arm", self.arm)
+        return StateSpaceController(arm, **kw)
 
     def __repr__(self) -> str:
         return (
