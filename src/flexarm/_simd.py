@@ -200,7 +200,7 @@ def _neg(a):
 # a lane buffer and a slot offset (element i is the vector ``B[8(s + i): 8(s + i) + 8]``,
 # an :data:`f64x8`).  numba compiles the one source once per kind of row, so the scalar
 # kernel and its lane form are the same Python code (:func:`flexarm.model._kernels.fd_rows`,
-# the RK4 tableau of :mod:`flexarm.sim._loop`).  The accessors compile to the plain
+# the RK4 tableau of :mod:`flexarm.sim._rk4`).  The accessors compile to the plain
 # indexing or to one vector load/store (IR-inlined: no call, no reference count).  Each
 # operation is, lane by lane, the scalar one, so a lane's result is bitwise the scalar
 # kernel's.

@@ -150,8 +150,8 @@ def rig_loop(run: Run, pl: Plant, c: ctl.Controller, ratio: int, n_log: int, x0,
 
 
 def _from_result(res, pl: Plant, n_log: int) -> np.ndarray:
-    """The columns of :func:`flexarm.rig._loop.run_rig` (hub encoder, strain reading,
-    w(L)/L, current command, true hub) from a simulator result, NaN past its end."""
+    """The replay's columns (n each: hub encoder, strain reading, w(L)/L, current command,
+    true hub) from a simulator result, NaN past its end."""
     n = pl.arm.n
     out = np.full((n_log, 5 * n), np.nan)
     q = res.q
@@ -224,6 +224,14 @@ def simulate_run(
     )
 
 
+def _acc(acc: float, row: list, v: list) -> float:
+    """acc + Σ_k row[k]·v[k], added one term after the other in k's order (as the compiled
+    controller does)."""
+    for a, b in zip(row, v, strict=True):
+        acc += a * b
+    return acc
+
+
 def _run_lumped(Phi, Gam, Ac, Bc, Cc, Dc, Bu, umax, uff, ref, ratio, x0, z0, i_max, scale):
     """The rig's lumped linear model x⁺ = Φ x + Γ i (per logged sample) under the controller,
     on Python floats (a few thousand samples of a 4- or 8-state model: no compiled code
@@ -234,7 +242,6 @@ def _run_lumped(Phi, Gam, Ac, Bc, Cc, Dc, Bu, umax, uff, ref, ratio, x0, z0, i_m
     n = Gam.shape[1]
     m = x0.shape[0]
     nz = z0.shape[0]
-    ny = 3 * n
     Phi, Gam, Ac, Bc, Cc, Dc, Bu = (a.tolist() for a in (Phi, Gam, Ac, Bc, Cc, Dc, Bu))
     umax, uff, ref, i_max, scale = (a.tolist() for a in (umax, uff, ref, i_max, scale))
     n_log = len(ref)
@@ -246,25 +253,10 @@ def _run_lumped(Phi, Gam, Ac, Bc, Cc, Dc, Bu, umax, uff, ref, ratio, x0, z0, i_m
         if j % ratio == 0:
             y = [x[4 * i] for i in range(n)] + [x[4 * i + 1] for i in range(n)] + ref[j][:n]
             ff = uff[j // ratio]
-            u = []
-            for i in range(n):
-                acc = ff[i]
-                for k in range(nz):
-                    acc += Cc[i][k] * z[k]
-                for k in range(ny):
-                    acc += Dc[i][k] * y[k]
-                u.append(min(max(acc, -umax[i]), umax[i]))
-            zn = []
-            for i in range(nz):
-                acc = 0.0
-                for k in range(nz):
-                    acc += Ac[i][k] * z[k]
-                for k in range(ny):
-                    acc += Bc[i][k] * y[k]
-                for k in range(n):
-                    acc += Bu[i][k] * u[k]
-                zn.append(acc)
-            z = zn
+            u = [
+                min(max(_acc(_acc(ff[i], Cc[i], z), Dc[i], y), -umax[i]), umax[i]) for i in range(n)
+            ]
+            z = [_acc(_acc(_acc(0.0, Ac[i], z), Bc[i], y), Bu[i], u) for i in range(nz)]
             ic = [scale[i] * min(max(u[i], -i_max[i]), i_max[i]) for i in range(n)]
         row = out[j]
         for i in range(n):
@@ -273,15 +265,7 @@ def _run_lumped(Phi, Gam, Ac, Bc, Cc, Dc, Bu, umax, uff, ref, ratio, x0, z0, i_m
             row[2 * n + i] = x[4 * i + 1]
             row[3 * n + i] = u[i]
             row[4 * n + i] = x[4 * i]
-        xn = []
-        for a in range(m):
-            acc = 0.0
-            for b in range(m):
-                acc += Phi[a][b] * x[b]
-            for b in range(n):
-                acc += Gam[a][b] * ic[b]
-            xn.append(acc)
-        x = xn
+        x = [_acc(_acc(0.0, Phi[a], x), Gam[a], ic) for a in range(m)]
     return out
 
 

@@ -10,7 +10,8 @@ scalar code), then the four RK4 stages of all lanes at once: lane l of every vec
 loop l.  The forward dynamics (:func:`flexarm.model._kernels.fd_rows`) and the RK4 tableau
 (:mod:`flexarm.sim._rk4`) are the scalar loop's own source, compiled on lane rows
 (:mod:`flexarm._simd`): every vector operation is, lane by lane, the scalar operation in
-the same order.  So each loop's trajectory is bitwise what it gives alone; ``tests/sim/test_lanes.py`` checks it for every built-in law and every way a run
+the same order.  So each loop's trajectory is bitwise what it gives alone;
+``tests/sim/test_lanes.py`` checks it for every built-in law and every way a run
 ends.
 
 Why: the kernel is a chain of dependent operations (the Cholesky factor and solves of
@@ -199,10 +200,9 @@ def _stage_lanes_sized(N, n, na, B, lp_r, ang, dist8, anyamp, cont, tt, xin, kou
 @njit(cache=True, nogil=True, inline="always")
 def _stage_call(N, n, na, B, lp_r, ang, dist8, anyamp, cont, tt, xin, kout):
     """One RK4 stage of every lane, by a call: the plant's vector code is compiled once per
-    arm shape and shared by every law's lockstep kernel, instead of inlined into each (it
-    is most of a kernel's compile time: 217 s of CPU for the first composite kernel on the
-    shared 2-core machine before this split).  A call costs a few ns against the stage's
-    microsecond."""
+    arm shape and shared by every law's lockstep kernel, instead of inlined into each (the
+    compile times before and after: benchmarks/README.md, ``cold_lockstep.py``).  A call
+    costs a few ns against the stage's microsecond."""
     if N == 6 and n == 2 and na == 1:
         _stage_lanes_2x2(B, lp_r, ang, dist8, anyamp, cont, tt, xin, kout)
     else:
