@@ -279,3 +279,23 @@ def test_cli_replays_a_two_stage_run(tmp_path, capsys):
     assert m["controller"] == "fsf" and m["status"] == "ok"
     assert {"nrmse_hub_angle_2", "nrmse_deflection_2", "nrmse_current"} <= set(m["fit"])
     assert m["fit"]["nrmse_hub_angle"] < 0.05  # stage 1 follows the measured hub closely
+
+
+def test_cli_identify_without_train_uses_the_default_split(tmp_path, capsys):
+    """``flexarm identify`` with no --train fits the four runs of DEFAULT_TRAIN and
+    validates on the six of DEFAULT_VALIDATE, and says so."""
+    import json
+
+    out = tmp_path / "id"
+    rc = main(["identify", "--params", "ei_factor", "--max-nfev", "1", "--out", str(out)])
+    stdout, err = capsys.readouterr()
+    assert rc == 0, err
+    assert "default split" in stdout
+    rep = json.loads((out / "report.json").read_text())
+    assert [t.removesuffix(".mat") for t in rep["train"]] == list(idf.DEFAULT_TRAIN)
+    names = {k.removesuffix(".mat") for k in rep["validation"]}
+    assert names == set(idf.DEFAULT_VALIDATE)
+    # with --data the runs' names are the user's: no default split, a named error
+    rc = main(["identify", "--data", str(tmp_path), "--out", str(tmp_path / "x")])
+    _, err = capsys.readouterr()
+    assert rc == 2 and "--train is empty" in err

@@ -49,9 +49,18 @@ def _cmd_identify(args) -> int:
         from .identify import DEFAULT_PARAMETERS, LUGRE
 
         kw["names"] = (*DEFAULT_PARAMETERS, *LUGRE)
+    train, validate = args.train, args.validate
+    if train is None and args.data is None:  # the default split of the shipped runs
+        from .identify import DEFAULT_TRAIN, DEFAULT_VALIDATE
+
+        train = list(DEFAULT_TRAIN)
+        if validate is None:
+            validate = list(DEFAULT_VALIDATE)
+        print(f"flexarm identify: the default split: training on {', '.join(train)}; "
+              f"validating on {', '.join(validate) or 'none'}", flush=True)  # fmt: skip
     with _io.fresh_folder(Path(args.out), args.overwrite) as tmp:
         _io.phase("simulate")
-        res = run_identify(Path(args.data) if args.data else None, args.train, args.validate,
+        res = run_identify(Path(args.data) if args.data else None, train or [], validate or [],
                            tmp, **kw)  # fmt: skip
     ident = res["ident"]
     for k, v in ident.values.items():
@@ -79,8 +88,22 @@ def add_subparsers(sub) -> None:
     s.set_defaults(func=_cmd_replay)
     s = sub.add_parser("identify", help="identify the rig's parameters from measured runs")
     s.add_argument("--data", help="data folder (default: the data shipped with flexarm)")
-    s.add_argument("--train", nargs="*", default=[], metavar="FILE", help="training runs")
-    s.add_argument("--validate", nargs="*", default=[], metavar="FILE", help="left-out runs")
+    s.add_argument(
+        "--train",
+        nargs="*",
+        default=None,
+        metavar="FILE",
+        help="training runs (default, with the shipped data: the four of "
+        "flexarm.rig.identify.DEFAULT_TRAIN)",
+    )
+    s.add_argument(
+        "--validate",
+        nargs="*",
+        default=None,
+        metavar="FILE",
+        help="left-out runs (default, with the default --train: the six of "
+        "flexarm.rig.identify.DEFAULT_VALIDATE; else none)",
+    )
     s.add_argument("--out", default="results/identify", help="output folder")
     s.add_argument("--overwrite", action="store_true", help="replace what --out holds")
     s.add_argument(

@@ -517,7 +517,10 @@ def run_identify(data: Path | None, train, validate, out: Path, **kw) -> dict:
     train = list(train)
     validate = list(validate or [])
     if not train:
-        raise ParameterError("identify: --train is empty (give at least one run)")
+        raise ParameterError(
+            "identify: --train is empty (give at least one run; with the shipped data and no "
+            "--train, flexarm identify uses the default split)"
+        )
     tr = [resolve(x, data) for x in train]
     va = [resolve(x, data) for x in validate]
     tr_runs = [load_run(p) for p in tr]
@@ -553,5 +556,7 @@ def run_identify(data: Path | None, train, validate, out: Path, **kw) -> dict:
     _io.write_text(out / "report.md", report_markdown(ident, comp))
     write_json(out / "report.json", {"train": list(ident.train), "values": ident.values,
                                      "ci95": ident.ci95, "converged": ident.converged,
-                                     "stop": ident.message, "validation": comp})  # fmt: skip
+                                     "stop": ident.message, "cost": ident.cost,
+                                     "nfev": ident.nfev, "wall_s": ident.wall_s,
+                                     "validation": comp})  # fmt: skip
     return {"ident": ident, "comparison": comp}

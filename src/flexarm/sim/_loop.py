@@ -32,7 +32,13 @@ from ..control.reference import ref_eval, ref_eval_into
 from ..model import _kernels as kn
 from ._rk4 import rk4_stage_into, rk4_update_into
 from .disturbance import dist_eval
-from .effects import actuate_into, friction_dynamics, sense_into
+from .effects import (
+    actuate_into,
+    friction_core,
+    friction_dynamics,
+    friction_workspace_size,
+    sense_into,
+)
 
 OK = st.OK
 
@@ -85,7 +91,8 @@ def _workspace(ad):
     """Scratch of one loop: the kernel workspace, τ, and seven state-sized rows
     (k1, k2, k3, k4, the stage state, the stage sum, the next state)."""
     N = ad.N
-    return np.empty(kn.fd_workspace_size(N, ad.ang.shape[0])), np.empty(ad.n), np.empty((7, 2 * N))
+    nw = kn.fd_workspace_size(N, ad.ang.shape[0]) + friction_workspace_size(N, ad.n)
+    return np.empty(nw), np.empty(ad.n), np.empty((7, 2 * N))
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -177,10 +184,13 @@ def _joint_torque(dist, mask, kdel, kdeld, cont, t, u_hold, xq, xd, tau):
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _stage_fast(armt, wst, dist, mask, tau, kdel, kdeld, cont, t, u_hold, xq, xd, kq, kd):
+def _stage_fast(armt, wst, dist, frt, mask, tau, kdel, kdeld, cont, t, u_hold, xq, xd, kq,
+                kd):  # fmt: skip
     """:func:`_rhs_into` for a fast arm (``ArmData.fast`` without gravity) on arrays only:
     [kq; kd] = [q̇; q̈] at (t, [xq; xd]).  ``armt`` = (ang, lp_r, lp_c, K, D), ``wst`` the
-    kernel workspace split by :func:`kn.fd_split`, ``dist`` the disturbance's scalars; the
+    kernel workspace split by :func:`kn.fd_split`, ``dist`` the disturbance's scalars,
+    ``frt`` = (on, F_c, F_s, v_s, τ_s, scratch) the Karnopp joint friction
+    (:func:`flexarm.sim.effects.friction_core`, called instead of the kernel when on); the
     state halves are views made once: it makes no view and allocates nothing.  It is
     compiled into its callers (the loop's first stage of a sample, :func:`advance`); the
     kernel it calls is a leaf function of its own (:func:`kn.fd_core_sized`).  Callers pass
@@ -188,17 +198,22 @@ def _stage_fast(armt, wst, dist, mask, tau, kdel, kdeld, cont, t, u_hold, xq, xd
     test.  The remaining stages of a sample run in :func:`_interval_fast`."""
     ang, lp_r, lp_c, K, D = armt
     M, A, P, G, F, Fp, W, R = wst
+    fric, fc, fs, vs, tau_s, fw = frt
     _joint_torque(dist, mask, kdel, kdeld, cont, t, u_hold, xq, xd, tau)
-    ok = kn.fd_core_sized(xq, xd, tau, tau.shape[0], ang, lp_r, lp_c, K, D, M, A, P, G, F,
-                          Fp, W, R, kd)  # fmt: skip
+    if fric:
+        ok = friction_core(xq, xd, tau, tau.shape[0], ang, lp_r, lp_c, K, D, M, A, P, G, F, Fp,
+                           W, R, fc, fs, vs, tau_s, fw, kd)  # fmt: skip
+    else:
+        ok = kn.fd_core_sized(xq, xd, tau, tau.shape[0], ang, lp_r, lp_c, K, D, M, A, P, G, F,
+                              Fp, W, R, kd)  # fmt: skip
     for i in range(xq.shape[0]):
         kq[i] = xd[i]
     return ok
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _interval_body(N, na, armt, wst, dist, mask, tau, kdel, kdeld, cont, rowst, t0, h, nsub,
-                   u_hold, max_state, ok1):  # fmt: skip
+def _interval_body(N, na, armt, wst, dist, frt, mask, tau, kdel, kdeld, cont, rowst, t0, h,
+                   nsub, u_hold, max_state, ok1):  # fmt: skip
     """:func:`_interval` for a fast arm (``ArmData.fast`` without gravity), with
     N = xc.shape[0] // 2 and na = ang.shape[0] given: the same operations in the same
     order, on arrays only (raw views, made once by the caller).
@@ -209,11 +224,14 @@ def _interval_body(N, na, armt, wst, dist, mask, tau, kdel, kdeld, cont, rowst, 
     sizes, it makes no function call at all: 10 % less time a run than calling
     :func:`_stage_fast` four times (each call passes about 20 arrays, 7 words each, and
     numba counts references to them).  Tuples of arrays keep the argument count under
-    the 30 that numba's inliner accepts.  ``rowst`` = (xc, xs, xn, acc, k1, k2, k3, k4),
+    the 30 that numba's inliner accepts.  ``frt``: the joint friction, as in
+    :func:`_stage_fast` (with it each stage calls :func:`flexarm.sim.effects.friction_core`,
+    a leaf function of its own).  ``rowst`` = (xc, xs, xn, acc, k1, k2, k3, k4),
     (2N,) each; ``xn`` receives the state where a failure happened.
     """
     ang, lp_r, lp_c, K, D = armt
     M, A, P, G, F, Fp, W, R = wst
+    fric, fc, fs, vs, tau_s, fw = frt
     xc, xs, xn, acc, k1, k2, k3, k4 = rowst
     n = tau.shape[0]
     m = 2 * N
@@ -249,8 +267,12 @@ def _interval_body(N, na, armt, wst, dist, mask, tau, kdel, kdeld, cont, rowst, 
                 xin = xs
                 kout = k4
             _joint_torque(dist, mask, kdel, kdeld, cont, tt, u_hold, xin[:N], xin[N:], tau)
-            ok = kn._fd_body(N, na, xin[:N], xin[N:], tau, n, ang, lp_r, lp_c, K, D, M, A, P,
-                             G, F, Fp, W, R, kout[N:])  # fmt: skip
+            if fric:  # the Karnopp joint friction: a kernel of its own (a call)
+                ok = friction_core(xin[:N], xin[N:], tau, n, ang, lp_r, lp_c, K, D, M, A, P, G,
+                                   F, Fp, W, R, fc, fs, vs, tau_s, fw, kout[N:])  # fmt: skip
+            else:
+                ok = kn._fd_body(N, na, xin[:N], xin[N:], tau, n, ang, lp_r, lp_c, K, D, M, A,
+                                 P, G, F, Fp, W, R, kout[N:])  # fmt: skip
             for i in range(N):
                 kout[i] = xin[N + i]
             if not ok:
@@ -272,33 +294,33 @@ def _interval_body(N, na, armt, wst, dist, mask, tau, kdel, kdeld, cont, rowst, 
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _interval_2x2(armt, wst, dist, mask, tau, kdel, kdeld, cont, rowst, t0, h, nsub, u_hold,
-                  max_state, ok1):  # fmt: skip
+def _interval_2x2(armt, wst, dist, frt, mask, tau, kdel, kdeld, cont, rowst, t0, h, nsub,
+                  u_hold, max_state, ok1):  # fmt: skip
     """:func:`_interval_body` for N = 6, n = 2 (the paper arm: two links, four modes)."""
-    return _interval_body(6, 1, armt, wst, dist, mask, tau, kdel, kdeld, cont, rowst, t0, h,
-                          nsub, u_hold, max_state, ok1)  # fmt: skip
+    return _interval_body(6, 1, armt, wst, dist, frt, mask, tau, kdel, kdeld, cont, rowst, t0,
+                          h, nsub, u_hold, max_state, ok1)  # fmt: skip
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _interval_2x1(armt, wst, dist, mask, tau, kdel, kdeld, cont, rowst, t0, h, nsub, u_hold,
-                  max_state, ok1):  # fmt: skip
+def _interval_2x1(armt, wst, dist, frt, mask, tau, kdel, kdeld, cont, rowst, t0, h, nsub,
+                  u_hold, max_state, ok1):  # fmt: skip
     """:func:`_interval_body` for N = 4, n = 2 (two links, two modes)."""
-    return _interval_body(4, 1, armt, wst, dist, mask, tau, kdel, kdeld, cont, rowst, t0, h,
-                          nsub, u_hold, max_state, ok1)  # fmt: skip
+    return _interval_body(4, 1, armt, wst, dist, frt, mask, tau, kdel, kdeld, cont, rowst, t0,
+                          h, nsub, u_hold, max_state, ok1)  # fmt: skip
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _interval_any(armt, wst, dist, mask, tau, kdel, kdeld, cont, rowst, t0, h, nsub, u_hold,
-                  max_state, ok1):  # fmt: skip
+def _interval_any(armt, wst, dist, frt, mask, tau, kdel, kdeld, cont, rowst, t0, h, nsub,
+                  u_hold, max_state, ok1):  # fmt: skip
     """:func:`_interval_body` for any fast arm (sizes read at run time)."""
-    return _interval_body(rowst[0].shape[0] // 2, armt[0].shape[0], armt, wst, dist, mask, tau,
-                          kdel, kdeld, cont, rowst, t0, h, nsub, u_hold, max_state,
+    return _interval_body(rowst[0].shape[0] // 2, armt[0].shape[0], armt, wst, dist, frt, mask,
+                          tau, kdel, kdeld, cont, rowst, t0, h, nsub, u_hold, max_state,
                           ok1)  # fmt: skip
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _interval_fast(armt, wst, dist, mask, tau, kdel, kdeld, cont, rowst, t0, h, nsub, u_hold,
-                   max_state, ok1):  # fmt: skip
+def _interval_fast(armt, wst, dist, frt, mask, tau, kdel, kdeld, cont, rowst, t0, h, nsub,
+                   u_hold, max_state, ok1):  # fmt: skip
     """The RK4 sub-steps of one sample interval for a fast arm: (status, component, steps).
 
     Dispatches on the arm's shape to the constant-size :func:`_interval_body` (the shapes
@@ -307,13 +329,13 @@ def _interval_fast(armt, wst, dist, mask, tau, kdel, kdeld, cont, rowst, t0, h, 
     N = rowst[0].shape[0] // 2
     n = tau.shape[0]
     if n == 2 and armt[0].shape[0] == 1 and N == 6:
-        return _interval_2x2(armt, wst, dist, mask, tau, kdel, kdeld, cont, rowst, t0, h, nsub,
-                             u_hold, max_state, ok1)  # fmt: skip
+        return _interval_2x2(armt, wst, dist, frt, mask, tau, kdel, kdeld, cont, rowst, t0, h,
+                             nsub, u_hold, max_state, ok1)  # fmt: skip
     if n == 2 and armt[0].shape[0] == 1 and N == 4:
-        return _interval_2x1(armt, wst, dist, mask, tau, kdel, kdeld, cont, rowst, t0, h, nsub,
-                             u_hold, max_state, ok1)  # fmt: skip
-    return _interval_any(armt, wst, dist, mask, tau, kdel, kdeld, cont, rowst, t0, h, nsub,
-                         u_hold, max_state, ok1)  # fmt: skip
+        return _interval_2x1(armt, wst, dist, frt, mask, tau, kdel, kdeld, cont, rowst, t0, h,
+                             nsub, u_hold, max_state, ok1)  # fmt: skip
+    return _interval_any(armt, wst, dist, frt, mask, tau, kdel, kdeld, cont, rowst, t0, h,
+                         nsub, u_hold, max_state, ok1)  # fmt: skip
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -321,15 +343,16 @@ def _fast_views(ad, dd, ws, rows, xc):
     """What :func:`_stage_fast` and :func:`_interval_fast` take, from raw views of a loop's
     buffers: the plant's arrays (as raw views), the split kernel workspace, the
     disturbance's scalars, the seven state rows and the halves of xc and k1 (the first
-    stage's input and output)."""
+    stage's input and output), and the Karnopp friction's scratch."""
     N = ad.N
     ang, lp_r, lp_c, K, D = _raw(ad.ang), _raw(ad.lp_r), _raw(ad.lp_c), _raw(ad.K), _raw(ad.D)
     M, A, P, G, F, Fp, W, R = kn.fd_split(ws, N, ang.shape[0])
+    fw = ws[kn.fd_workspace_size(N, ang.shape[0]) :]  # the friction's scratch
     k1, k2, k3, k4 = rows[0], rows[1], rows[2], rows[3]
     xs, acc, xn = rows[4], rows[5], rows[6]
     return (ang, lp_r, lp_c, K, D, M, A, P, G, F, Fp, W, R, dd.offset, dd.amplitude,
             dd.omega, dd.phase, k1, k2, k3, k4, xs, acc, xn, xc[:N], xc[N:], k1[:N],
-            k1[N:])  # fmt: skip
+            k1[N:], fw)  # fmt: skip
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -375,19 +398,22 @@ def advance_fr(ad, dd, fr, x, t0, h, nsub, u_hold, kdel, kdeld, cont, max_state)
     """:func:`advance` with the joint friction ``fr`` of :func:`_rhs_into`."""
     ws_own, tau_own, rows_own = _workspace(ad)
     xc_own = x.copy()
-    if ad.fast and ad.gravity == 0.0 and not fr[0]:  # the loop's own array-only step
+    if ad.fast and ad.gravity == 0.0:  # the loop's own array-only step
         ws, tau, rows, xc = _raw(ws_own), _raw(tau_own), _raw(rows_own), _raw(xc_own)
         mask, kd0, kd1, uh = _raw(dd.mask), _raw(kdel), _raw(kdeld), _raw(u_hold)
         (ang, lp_r, lp_c, K, D, M, A, P, G, F, Fp, W, R, off, amp, om, ph, k1, k2, k3, k4, xs,
-         acc, xn, xcq, xcd, k1q, k1d) = _fast_views(
+         acc, xn, xcq, xcd, k1q, k1d, fw) = _fast_views(
             ad, dd, ws, rows, xc
         )  # fmt: skip
+        frt = (fr[0], _raw(fr[1]), _raw(fr[2]), fr[3], fr[4], fw)
         ok1 = _stage_fast((ang, lp_r, lp_c, K, D), (M, A, P, G, F, Fp, W, R), (off, amp, om, ph),
-                          mask, tau, kd0, kd1, cont, t0, uh, xcq, xcd, k1q, k1d)  # fmt: skip
+                          frt, mask, tau, kd0, kd1, cont, t0, uh, xcq, xcd, k1q,
+                          k1d)  # fmt: skip
         stt, comp, steps = _interval_fast(
             (ang, lp_r, lp_c, K, D),
             (M, A, P, G, F, Fp, W, R),
             (off, amp, om, ph),
+            frt,
             mask,
             tau,
             kd0,
@@ -491,13 +517,14 @@ def run_samples(
     # the law and the arm as records of uncounted views (a law returns new arrays)
     cdr, adr = _uncounted(cd), _uncounted(adl)
     # the fast arm's arrays (see _stage_fast)
-    fast = ad.fast and ad.gravity == 0.0 and not ed.fric_on
-    # Karnopp joint friction (the general kernel only), its band time τ_s = 4 RK4 steps
+    fast = ad.fast and ad.gravity == 0.0
+    # Karnopp joint friction, its band time τ_s = 4 RK4 steps
     fr = (ed.fric_on, edr.coulomb, edr.stiction, ed.stick_velocity, 4.0 * h)
     (ang, lp_r, lp_c, K, D, M, A, P, G, F, Fp, W, Rr, off, amp, om, ph, k1, k2, k3, k4, xs,
-     acc, xn, xcq, xcd, k1q, k1d) = _fast_views(
+     acc, xn, xcq, xcd, k1q, k1d, fw) = _fast_views(
         ad, dd, ws, rows, xc
     )  # fmt: skip
+    frt = (fr[0], fr[1], fr[2], fr[3], fr[4], fw)
     status = OK
     comp = -1
     k_end = k0 + nk
@@ -579,6 +606,7 @@ def run_samples(
                 (ang, lp_r, lp_c, K, D),
                 (M, A, P, G, F, Fp, W, Rr),
                 (off, amp, om, ph),
+                frt,
                 mask,
                 tau,
                 kdel,
@@ -604,6 +632,7 @@ def run_samples(
                 (ang, lp_r, lp_c, K, D),
                 (M, A, P, G, F, Fp, W, Rr),
                 (off, amp, om, ph),
+                frt,
                 mask,
                 tau,
                 kdel,

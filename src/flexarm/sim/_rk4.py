@@ -1,7 +1,7 @@
 """The one classical RK4 of flexarm, written once over a lane width.
 
 Every fixed-step integration in flexarm (the simulation loop's sample interval, its
-general-arm and friction path, the lockstep lanes, the rig's plant) takes its stage
+general-arm path, the lockstep lanes, the rig's plant) takes its stage
 inputs and its update from the two functions here, on rows of :mod:`flexarm._simd` (a 1-D
 float64 array for one run, a lane row ``(B, slot)`` for eight in lockstep).  The drivers
 own only what differs between them: where the stage derivatives come from and what

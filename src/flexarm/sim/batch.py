@@ -234,7 +234,7 @@ def _check_batch_memory(loops, tasks, t_final: float, workers: int, keep: str) -
 def _lane_key(lp: ClosedLoop):
     """What loops must share to run in lockstep (:mod:`flexarm.sim._lanes`), or None when
     the loop cannot (the Python path, an arm without the fast kernel, or joint friction,
-    which runs on the general kernel)."""
+    whose stick band the lanes do not have)."""
     if not lp.compiled or (lp._fx is not None and lp._fx.fric_on):
         return None
     ad = lp.arm.data

@@ -322,6 +322,129 @@ def friction_dynamics(q, qd, tau_drive, ad, fc, fs, vs, tau_s):
     return qdd, f, True
 
 
+@njit(cache=True, nogil=True, inline="always")
+def friction_workspace_size(N, n):
+    """Scratch (float64) of :func:`friction_core`: τ, the band flags, the active flags, the
+    band forces, the right-hand side (n each), the columns of ∂q̈/∂τ (N n), the stick
+    system (n n) and one column being solved (N)."""
+    return 5 * n + N * n + n * n + N
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def friction_core(q, qd, tau_drive, n, ang, lp_r, lp_c, K, D, M, A, P, G, F, Fp, W, R, fc, fs,
+                  vs, tau_s, fw, qdd):  # fmt: skip
+    """:func:`friction_dynamics` for a fast arm without gravity, allocation-free: q̈ into
+    ``qdd``, returns ok.
+
+    The arguments up to R are those of :func:`flexarm.model._kernels.fd_core` (the arm's
+    arrays and its split workspace); ``fc``, ``fs`` (n,) the Coulomb and stiction levels
+    (N m), ``vs`` the stick band (rad/s), ``tau_s`` the band's time constant (s), ``fw``
+    :func:`friction_workspace_size` elements of scratch.  The same stick-band rule as
+    :func:`friction_dynamics`; two things are computed another way, so the two agree to
+    round-off, not bitwise: q̈ comes from the fast kernel instead of the dense model, and
+    the column ∂q̈/∂τ_j = M⁻¹e_j of a joint in the band from the Cholesky factor that the
+    kernel leaves in M, instead of a second forward dynamics with τ_j + 1 (q̈ is affine in
+    τ).  Preconditions as :func:`flexarm.model._kernels.forward_dynamics_fast_ws`.
+    """
+    N = q.shape[0]
+    tau = fw[0:n]
+    band = fw[n : 2 * n]
+    active = fw[2 * n : 3 * n]
+    fb = fw[3 * n : 4 * n]
+    b = fw[4 * n : 5 * n]
+    H = fw[5 * n : 5 * n + N * n]  # column j of ∂q̈/∂τ at j N
+    S = fw[5 * n + N * n : 5 * n + N * n + n * n]  # row r of the stick system at r n
+    e = fw[5 * n + N * n + n * n : 5 * n + N * n + n * n + N]
+    nb = 0
+    for j in range(n):
+        tau[j] = tau_drive[j]
+        band[j] = 0.0
+        fb[j] = 0.0
+        w = qd[j]
+        if fs[j] <= 0.0:
+            continue
+        if abs(w) >= vs:
+            tau[j] += -fc[j] if w > 0 else fc[j]
+        else:
+            band[j] = 1.0
+            nb += 1
+    ok = kn.fd_core(q, qd, tau, n, ang, lp_r, lp_c, K, D, M, A, P, G, F, Fp, W, R, qdd)
+    if nb == 0 or not ok:
+        return ok
+    for j in range(n):  # M⁻¹e_j from the factor left in M
+        active[j] = band[j]
+        if band[j] != 0.0:
+            for i in range(N):
+                e[i] = 0.0
+            e[j] = 1.0
+            kn.chol_solve_factored(N, M, e)
+            for i in range(N):
+                H[j * N + i] = e[i]
+    for _ in range(n):
+        m = 0
+        for r in range(n):
+            if active[r] != 0.0:
+                acc = qdd[r]
+                for j in range(n):
+                    if band[j] != 0.0 and active[j] == 0.0:
+                        acc += H[j * N + r] * fb[j]
+                b[m] = -qd[r] / tau_s - acc
+                c = 0
+                for j in range(n):
+                    if active[j] != 0.0:
+                        S[m * n + c] = H[j * N + r]
+                        c += 1
+                m += 1
+        if m == 0:
+            break
+        _solve_small_into(S, n, b, m)  # the solution in b[:m]
+        worst = -1
+        excess = 0.0
+        r = 0
+        for j in range(n):
+            if active[j] != 0.0:
+                fb[j] = b[r]
+                ex = abs(b[r]) - fs[j]
+                if ex > excess:
+                    excess = ex
+                    worst = j
+                r += 1
+        if worst < 0:
+            break
+        fb[worst] = fc[worst] if fb[worst] > 0 else -fc[worst]
+        active[worst] = 0.0
+    for j in range(n):
+        if band[j] != 0.0:
+            for k in range(N):
+                qdd[k] += H[j * N + k] * fb[j]
+    return True
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _solve_small_into(A, lda, b, m):
+    """:func:`_solve_small` in place: A (rows of stride ``lda``, overwritten) x = b[:m],
+    x into b[:m]; the same operations in the same order."""
+    for c in range(m):
+        p = c
+        for r in range(c + 1, m):
+            if abs(A[r * lda + c]) > abs(A[p * lda + c]):
+                p = r
+        if p != c:
+            for k in range(m):
+                A[c * lda + k], A[p * lda + k] = A[p * lda + k], A[c * lda + k]
+            b[c], b[p] = b[p], b[c]
+        for r in range(c + 1, m):
+            f = A[r * lda + c] / A[c * lda + c]
+            for k in range(c, m):
+                A[r * lda + k] -= f * A[c * lda + k]
+            b[r] -= f * b[c]
+    for c in range(m - 1, -1, -1):
+        t = b[c]
+        for k in range(c + 1, m):
+            t -= A[c * lda + k] * b[k]
+        b[c] = t / A[c * lda + c]
+
+
 # ---------------------------------------------------------------- LuGre friction
 #: 4·sqrt(2e): the passivity bound of the velocity-dependent micro-damping, σ1·v_s ≤ this·F_c
 #: (:func:`lugre_passivity_limit`)
@@ -588,8 +711,8 @@ class Friction:
     stick_velocity : rad/s, > 0: half-width of the stick band |ω| < v_s.
 
     In the band the friction holds the joint (θ̈ = −ω/τ_s with τ_s = 4 RK4 steps), up to
-    the stiction; see :func:`friction_dynamics`.  Loops with friction run on the general
-    plant kernel, alone (not in lockstep groups).
+    the stiction; see :func:`friction_dynamics` and, for a fast arm, :func:`friction_core`
+    (the one the loop runs).  Loops with friction run alone (not in lockstep groups).
     """
 
     coulomb: float | tuple = 0.0
