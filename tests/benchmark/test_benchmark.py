@@ -244,3 +244,41 @@ def test_perturbation_pulses_land_inside_each_task_window():
     first = round(pulses[0][0] / 1e-3)
     np.testing.assert_array_equal(res.q[: first + 1], free.q[: first + 1])
     assert np.abs(res.q[-1] - free.q[-1]).max() > 1e-4
+
+
+def test_friction_draw_and_what_it_does_to_a_joint_pd():
+    """The friction draw: Karnopp levels per joint inside the documented ranges, stiction
+    at least the Coulomb level, the same plant for the same (seed, draw).  And its physics
+    on the joint PD, which has no integral action: after the slew the hubs come to rest
+    off the target, each held by the friction (|k_p e| <= F_s: the hub sticks where its rate
+    enters the stick band, anywhere in that dead band), an error that the frictionless
+    plant does not have."""
+    from flexarm.benchmark.robustness import FRICTION_COULOMB, STICTION_FACTOR, rng_for
+    from flexarm.model import FlexibleArm, paper_arm
+    from flexarm.sim.effects import Friction, PlantEffects
+
+    design = FlexibleArm(paper_arm(n_modes=2, damping_ratio=0.02))
+    draws = [TESTS["friction"].draw(design.params, rng_for(0, "friction", j), 0) for j in range(8)]
+    again = TESTS["friction"].draw(design.params, rng_for(0, "friction", 3), 0)
+    assert again.effects == draws[3].effects and again.label == draws[3].label
+    for d in draws:
+        f = d.effects.friction
+        assert d.params is None and len(f.coulomb) == len(f.stiction) == design.n
+        for fc, fs in zip(f.coulomb, f.stiction, strict=True):
+            assert FRICTION_COULOMB[0] <= fc <= FRICTION_COULOMB[1]
+            assert fc * STICTION_FACTOR[0] <= fs <= fc * STICTION_FACTOR[1] * (1 + 1e-12)
+    ctrl = BUILTIN["pd"].factory(design, 1e-3)
+    kp = np.diag(ctrl.kp)
+    task = TASKS["slew"]
+    ref = task.reference(design.n)
+    fs = np.array([0.4, 0.3])
+    fx = PlantEffects(friction=Friction(coulomb=(0.3, 0.2), stiction=tuple(fs)))
+    res = flexarm.ClosedLoop(design, ctrl, ref, effects=fx, dt=1e-3).run(4.0)
+    assert res.status == "ok"
+    n = design.n
+    e = res.y_ref[-1] - res.q[-1, :n]
+    assert np.all(np.abs(res.qdot[-1, :n]) < 1e-6)  # at rest
+    last = res.time >= 3.5  # stuck: the hub angle does not move over the last 0.5 s
+    assert np.all(np.ptp(res.q[last, :n], axis=0) < 1e-7)
+    assert np.all(np.abs(kp * e) <= fs * 1.05)  # held by the stiction
+    assert np.all(np.abs(e) > 1e-5)  # off the target: a PD's friction dead band

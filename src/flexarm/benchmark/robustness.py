@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..model.params import ArmParams
-from ..sim.effects import Actuator, PlantEffects, Sensor, TorqueDisturbance
+from ..sim.effects import Actuator, Friction, PlantEffects, Sensor, TorqueDisturbance
 
 
 @dataclass(frozen=True)
@@ -150,6 +150,23 @@ def _perturbation(nominal, rng, seed):
     return Draw(None, None, label, tuple(pulses))
 
 
+#: friction: Karnopp joint friction on every joint, Coulomb level per joint (N m) and the
+#: stiction as a factor of it (a joint at rest holds up to F_s, then slips against F_c)
+FRICTION_COULOMB = (0.05, 0.3)  # N m
+STICTION_FACTOR = (1.0, 1.5)
+
+
+def _friction(nominal, rng, seed):
+    n = len(nominal.links)
+    fc = rng.uniform(*FRICTION_COULOMB, n)
+    fs = fc * rng.uniform(*STICTION_FACTOR, n)
+    eff = PlantEffects(
+        friction=Friction(coulomb=tuple(float(x) for x in fc), stiction=tuple(float(x) for x in fs))
+    )
+    label = f"Coulomb {np.round(fc, 3).tolist()} N m, stiction {np.round(fs, 3).tolist()} N m"
+    return Draw(None, eff, label)
+
+
 def _nominal(nominal, rng, seed):
     return Draw(None, None, "nominal")
 
@@ -163,6 +180,7 @@ _DRAWS = {
     "saturation": _saturation,
     "delay": _delay,
     "perturbation": _perturbation,
+    "friction": _friction,
 }
 
 TESTS: dict[str, RobustnessTest] = {
@@ -202,6 +220,12 @@ TESTS: dict[str, RobustnessTest] = {
             f"U{PULSE_AT[0]} and U{PULSE_AT[1]} of it), {1e3 * PULSE_DURATION[0]:.0f}-"
             f"{1e3 * PULSE_DURATION[1]:.0f} ms long, U{PULSE_AMPLITUDE} N m of a random sign "
             f"on each joint (flexarm.sim.TorqueDisturbance)",
+        ),
+        RobustnessTest(
+            "friction",
+            f"Karnopp joint friction on every joint: Coulomb U{FRICTION_COULOMB} N m per "
+            f"joint, stiction U{STICTION_FACTOR} x Coulomb (flexarm.sim.effects.Friction; "
+            f"viscous friction stays the arm's joint damping)",
         ),
     )
 }
