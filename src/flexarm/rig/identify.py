@@ -63,7 +63,6 @@ from .replay import (
     compare,
     dominant_frequency,
     nrmse,
-    overlay_figure,
     simulate_lumped,
     simulate_run,
     step_window,
@@ -439,7 +438,9 @@ def report(ident: Identification, validate, out: Path | None = None, figures: bo
     for r in runs:
         res[r.name] = compare_models(r, ident.params)
         if out is not None and figures:
-            overlay_figure(
+            from ..plotting.rig import save_overlay  # the plotting layer, above this one
+
+            save_overlay(
                 r,
                 [simulate_run(r, ident.params), simulate_lumped(r)],
                 Path(out) / "figures" / f"{r.name}.png",
