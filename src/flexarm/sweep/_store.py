@@ -17,6 +17,7 @@ import json
 import math
 import shutil
 import threading
+import time
 import traceback
 from dataclasses import dataclass
 from pathlib import Path
@@ -480,8 +481,50 @@ class _Stop:
     def abort_threads(self) -> None:
         self.abort.set()
         with self._lock:
-            for ident in self._threads:
-                _async_raise(ident, ChunkAborted)
+            _raise_in(list(self._threads), ChunkAborted)
+
+
+#: how long :func:`_raise_in` waits for threads being started to get under way (s)
+RAISE_PATIENCE = 1.0
+
+
+def _raise_in(idents, exc) -> bool:
+    """``exc`` as an asynchronous exception in each thread of ``idents``, never while a
+    thread is being started anywhere in the process.
+
+    In CPython 3.11 a new thread's state carries the ident of the thread that starts it
+    until the new thread runs: an asynchronous exception aimed at a chunk's thread in that
+    window lands in the new thread (a thread of the chunk's ``simulate_batch`` pool), which
+    dies before it says it has started, and the chunk's thread then waits in
+    ``Thread.start`` for ever (seen: a benchmark stopped after one chunk hung with its
+    worker there, and ``tests/sweep/test_abort_race.py`` shows it in milliseconds without
+    this guard).  A thread is in that window only while it is in ``threading._limbo``
+    (added under ``threading._active_limbo_lock`` before it is started, removed by the new
+    thread once it runs), so the exceptions are raised holding that lock with ``_limbo``
+    empty; while it is not, this retries every millisecond, up to :data:`RAISE_PATIENCE`,
+    and then raises nothing (the abort event stays set: the chunk ends at its next check).
+    Returns whether it raised."""
+    lock = getattr(threading, "_active_limbo_lock", None)
+    limbo = getattr(threading, "_limbo", None)
+    if lock is None or limbo is None:  # pragma: no cover - another Python: no guard
+        for ident in idents:
+            _async_raise(ident, exc)
+        return True
+    deadline = time.monotonic() + RAISE_PATIENCE
+    while True:
+        # with a timeout: a signal handler that runs while its own thread holds the lock
+        # (starting a thread) must not deadlock on it
+        if lock.acquire(timeout=0.01):
+            try:
+                if not limbo:
+                    for ident in idents:
+                        _async_raise(ident, exc)
+                    return True
+            finally:
+                lock.release()
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.001)
 
 
 def _async_raise(ident: int, exc) -> None:
