@@ -431,7 +431,7 @@ def compare(run: Run, pred: Prediction) -> dict:
     )
 
 
-# ------------------------------------------------------------------------- output
+# ------------------------------------------------------------------------- figure
 def write_json(path: Path, obj) -> None:
     _io.write_text(path, json.dumps(_clean(obj), indent=2, sort_keys=False) + "\n")
 
