@@ -1,8 +1,7 @@
 """Plotting layer: the paper's figures and arm animations from simulation results.
 
 The only part of flexarm that imports matplotlib.  It takes
-:class:`~flexarm.sim.result.SimulationResult` objects (and, in :mod:`flexarm.plotting.rig`,
-the rig's recorded runs and predictions) and never simulates.  Figures are
+:class:`~flexarm.sim.result.SimulationResult` objects and never simulates.  Figures are
 pyplot-free :class:`matplotlib.figure.Figure` objects on an Agg canvas (no display needed),
 and rcParams are changed only inside :func:`style_context`.
 """

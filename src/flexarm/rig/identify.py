@@ -63,6 +63,7 @@ from .replay import (
     compare,
     dominant_frequency,
     nrmse,
+    overlay_figure,
     simulate_lumped,
     simulate_run,
     step_window,
@@ -438,9 +439,7 @@ def report(ident: Identification, validate, out: Path | None = None, figures: bo
     for r in runs:
         res[r.name] = compare_models(r, ident.params)
         if out is not None and figures:
-            from ..plotting.rig import save_overlay  # the plotting layer, above this one
-
-            save_overlay(
+            overlay_figure(
                 r,
                 [simulate_run(r, ident.params), simulate_lumped(r)],
                 Path(out) / "figures" / f"{r.name}.png",

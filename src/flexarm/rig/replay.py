@@ -432,6 +432,53 @@ def compare(run: Run, pred: Prediction) -> dict:
 
 
 # ------------------------------------------------------------------------- figure
+def overlay_figure(run: Run, preds: list[Prediction], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    s = run.n_stages
+    rows = [("hub angle θ_h (deg)", "hub"), ("deflection θ_t (deg)", "deflection"),
+            ("tip angle θ_h + θ_t (deg)", "tip")]  # fmt: skip
+    has_i = run.current_cmd is not None or any(np.any(np.isfinite(p.current)) for p in preds)
+    if has_i:
+        rows.append(("current command (A)", "current"))
+    fig, axes = plt.subplots(len(rows), s, figsize=(6.5 * s, 2.2 * len(rows)), sharex=True,
+                             squeeze=False)  # fmt: skip
+    deg = 180.0 / math.pi
+
+    def sig(obj, key, j):
+        if key == "tip":
+            return (obj.hub[:, j] + obj.deflection[:, j]) * deg
+        if key == "current":
+            c = obj.current_cmd if isinstance(obj, Run) else obj.current
+            return None if c is None else c[:, j]
+        return getattr(obj, key)[:, j] * deg
+
+    for j in range(s):
+        for r, (label, key) in enumerate(rows):
+            ax = axes[r, j]
+            m = sig(run, key, j)
+            if m is not None:
+                ax.plot(run.time, m, "k-", lw=1.2, label="measured")
+            for p, style in zip(preds, ("C0-", "C3--", "C2:"), strict=False):
+                v = sig(p, key, j)
+                if v is not None:
+                    ax.plot(p.time, v, style, lw=1.0, label=p.label)
+            if key in ("hub", "tip"):
+                ax.plot(run.time, run.reference[:, j] * deg, color="0.6", lw=0.8, label="reference")
+            ax.set_ylabel(label)
+            ax.grid(alpha=0.3)
+        axes[0, j].set_title(f"{run.name}: stage {j + 1}")
+        axes[-1, j].set_xlabel("time (s)")
+    axes[0, 0].legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    with _io.atomic_path(path) as tmp:
+        fig.savefig(tmp, format=path.suffix.lstrip(".") or "png", dpi=110)
+    plt.close(fig)
+
+
 def write_json(path: Path, obj) -> None:
     _io.write_text(path, json.dumps(_clean(obj), indent=2, sort_keys=False) + "\n")
 
@@ -459,7 +506,5 @@ def replay(path, params: RigParams | None = None, out: Path | None = None, mode:
     if out is not None:
         out = Path(out)
         write_json(out / "metrics.json", res)
-        from ..plotting.rig import save_overlay  # the plotting layer, above this one
-
-        save_overlay(run, preds, out / "overlay.png")
+        overlay_figure(run, preds, out / "overlay.png")
     return res

@@ -29,7 +29,7 @@ from .identify import (
 )
 from .plant import natural_frequencies
 from .presets import quanser_stage1, quanser_two_stage
-from .replay import compare, nrmse, simulate_lumped, simulate_run, write_json
+from .replay import compare, nrmse, overlay_figure, simulate_lumped, simulate_run, write_json
 
 
 def lumped_frequency() -> tuple[float, float]:
@@ -41,8 +41,6 @@ def lumped_frequency() -> tuple[float, float]:
 
 
 def main(out: Path, toml: Path | None = None) -> dict:
-    from ..plotting.rig import save_overlay  # the plotting layer, above this one
-
     t0 = time.perf_counter()
     out = Path(out)
     ident1 = load_params(toml, 1) if toml else default_params(1)
@@ -87,7 +85,7 @@ def main(out: Path, toml: Path | None = None) -> dict:
             "max_abs_deflection_tip": tip["predicted"]["max_abs_deflection"],
         }
         res["steps"][run.name] = c
-        save_overlay(
+        overlay_figure(
             run,
             [simulate_run(run, ident1), simulate_lumped(run), simulate_run(run, ds1)],
             out / "figures" / f"{run.name}.png",
@@ -104,7 +102,7 @@ def main(out: Path, toml: Path | None = None) -> dict:
             "identified_open_loop": compare(run, opened),
             "lumped_closed": compare(run, lump),
         }
-        save_overlay(run, [closed, lump, opened], out / "figures" / f"{run.name}.png")
+        overlay_figure(run, [closed, lump, opened], out / "figures" / f"{run.name}.png")
     res["wall_s"] = time.perf_counter() - t0
     write_json(out / "validation.json", res)
     _io.write_text(out / "validation.md", markdown(res))
