@@ -207,35 +207,6 @@ def actuate(ed, es, k, commit, u):
 
 
 @njit(cache=True, nogil=True)
-def _solve_small(A, b):
-    """Gaussian elimination with partial pivoting for the tiny stick systems (m <= n)."""
-    m = b.shape[0]
-    A = A.copy()
-    b = b.copy()
-    for c in range(m):
-        p = c
-        for r in range(c + 1, m):
-            if abs(A[r, c]) > abs(A[p, c]):
-                p = r
-        if p != c:
-            for k in range(m):
-                A[c, k], A[p, k] = A[p, k], A[c, k]
-            b[c], b[p] = b[p], b[c]
-        for r in range(c + 1, m):
-            f = A[r, c] / A[c, c]
-            for k in range(c, m):
-                A[r, k] -= f * A[c, k]
-            b[r] -= f * b[c]
-    x = np.empty(m)
-    for c in range(m - 1, -1, -1):
-        t = b[c]
-        for k in range(c + 1, m):
-            t -= A[c, k] * x[k]
-        x[c] = t / A[c, c]
-    return x
-
-
-@njit(cache=True, nogil=True)
 def friction_dynamics(q, qd, tau_drive, ad, fc, fs, vs, tau_s):
     """q̈ with Karnopp joint friction; returns (q̈, friction torques (n,), ok).
 
@@ -267,7 +238,7 @@ def friction_dynamics(q, qd, tau_drive, ad, fc, fs, vs, tau_s):
     if nb == 0 or not ok:
         return a0, f, ok
     N = ad.N
-    H = np.zeros((N, n))  # columns ∂q̈/∂τ_j (q̈ is affine in τ)
+    H = np.zeros(N * n)  # column j of ∂q̈/∂τ at j N (q̈ is affine in τ)
     e = tau.copy()
     for j in range(n):
         if band[j]:
@@ -277,48 +248,18 @@ def friction_dynamics(q, qd, tau_drive, ad, fc, fs, vs, tau_s):
                 return a0, f, False
             e[j] -= 1.0
             for i in range(N):
-                H[i, j] = a1[i] - a0[i]
-    active = band.copy()
+                H[j * N + i] = a1[i] - a0[i]
+    flags = np.zeros(n)
+    for j in range(n):
+        if band[j]:
+            flags[j] = 1.0
     fb = np.zeros(n)
-    for _ in range(n):
-        idx = np.empty(nb, dtype=np.int64)
-        m = 0
-        for j in range(n):
-            if active[j]:
-                idx[m] = j
-                m += 1
-        if m == 0:
-            break
-        A = np.empty((m, m))
-        b = np.empty(m)
-        for r in range(m):
-            i = idx[r]
-            acc = a0[i]
-            for j in range(n):
-                if band[j] and not active[j]:
-                    acc += H[i, j] * fb[j]
-            b[r] = -qd[i] / tau_s - acc
-            for c in range(m):
-                A[r, c] = H[i, idx[c]]
-        x = _solve_small(A[:m, :m], b[:m])
-        worst = -1
-        excess = 0.0
-        for r in range(m):
-            fb[idx[r]] = x[r]
-            ex = abs(x[r]) - fs[idx[r]]
-            if ex > excess:
-                excess = ex
-                worst = idx[r]
-        if worst < 0:
-            break
-        fb[worst] = fc[worst] if fb[worst] > 0 else -fc[worst]
-        active[worst] = False
     qdd = a0.copy()
+    _stick_forces(qdd, qd, H, flags, flags.copy(), fb, np.empty(n), np.empty(n * n), fc, fs,
+                  tau_s, n, N)  # fmt: skip
     for j in range(n):
         if band[j]:
             f[j] = fb[j]
-            for k in range(N):
-                qdd[k] += H[k, j] * fb[j]
     return qdd, f, True
 
 
@@ -380,6 +321,18 @@ def friction_core(q, qd, tau_drive, n, ang, lp_r, lp_c, K, D, M, A, P, G, F, Fp,
             kn.chol_solve_factored(N, M, e)
             for i in range(N):
                 H[j * N + i] = e[i]
+    _stick_forces(qdd, qd, H, band, active, fb, b, S, fc, fs, tau_s, n, N)
+    return True
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _stick_forces(qdd, qd, H, band, active, fb, b, S, fc, fs, tau_s, n, N):
+    """The stick band of :func:`friction_dynamics` and :func:`friction_core`, written once:
+    given q̈ without the band's forces (``qdd``) and their columns ∂q̈/∂τ_j (``H``, column
+    j at j N), the band forces ``fb`` that make q̈_j = −q̇_j/τ_s on every sticking joint;
+    a joint whose force would exceed its stiction breaks away (±F_c), one at a time; then
+    q̈ += H fb.  ``band``/``active``: flags (1.0/0.0; ``active`` = ``band`` on entry),
+    ``b``, ``S``: scratch (n, n n)."""
     for _ in range(n):
         m = 0
         for r in range(n):
@@ -417,13 +370,12 @@ def friction_core(q, qd, tau_drive, n, ang, lp_r, lp_c, K, D, M, A, P, G, F, Fp,
         if band[j] != 0.0:
             for k in range(N):
                 qdd[k] += H[j * N + k] * fb[j]
-    return True
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def _solve_small_into(A, lda, b, m):
-    """:func:`_solve_small` in place: A (rows of stride ``lda``, overwritten) x = b[:m],
-    x into b[:m]; the same operations in the same order."""
+    """Gaussian elimination with partial pivoting for the tiny stick systems (m <= n), in
+    place: A (rows of stride ``lda``, overwritten) x = b[:m], x into b[:m]."""
     for c in range(m):
         p = c
         for r in range(c + 1, m):
