@@ -78,17 +78,18 @@ def _residual(src: Path) -> float:
 
 def _identify(src: Path, args: list[str]) -> tuple[float, float, dict]:
     """One ``flexarm identify`` of the flexarm under ``src``: (wall s, CPU s, report.json)."""
-    out = Path(tempfile.mkdtemp(prefix="flexarm-bench-identify-")) / "out"
-    cmd = [sys.executable, "-m", "flexarm", "identify", *args, "--out", str(out)]
-    ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
-    t0 = time.perf_counter()
-    proc = subprocess.run(cmd, env=_env(src), capture_output=True, text=True)
-    wall = time.perf_counter() - t0
-    ru1 = resource.getrusage(resource.RUSAGE_CHILDREN)
-    if proc.returncode != 0:
-        raise SystemExit(f"{' '.join(cmd)} failed ({proc.returncode}):\n{proc.stderr}")
-    cpu = (ru1.ru_utime - ru0.ru_utime) + (ru1.ru_stime - ru0.ru_stime)
-    return wall, cpu, json.loads((out / "report.json").read_text())
+    with tempfile.TemporaryDirectory(prefix="flexarm-bench-identify-") as tmp:
+        out = Path(tmp) / "out"
+        cmd = [sys.executable, "-m", "flexarm", "identify", *args, "--out", str(out)]
+        ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        t0 = time.perf_counter()
+        proc = subprocess.run(cmd, env=_env(src), capture_output=True, text=True)
+        wall = time.perf_counter() - t0
+        ru1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        if proc.returncode != 0:
+            raise SystemExit(f"{' '.join(cmd)} failed ({proc.returncode}):\n{proc.stderr}")
+        cpu = (ru1.ru_utime - ru0.ru_utime) + (ru1.ru_stime - ru0.ru_stime)
+        return wall, cpu, json.loads((out / "report.json").read_text())
 
 
 def main() -> int:
